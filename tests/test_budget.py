@@ -1,0 +1,53 @@
+import pytest
+
+from rlpractice import budget, current_budget, using_budget
+
+
+def test_each_level_picks_its_value():
+    for name, expected in [("tiny", 1), ("small", 2), ("full", 3)]:
+        with using_budget(name):
+            assert current_budget() == name
+            assert budget(tiny=1, small=2, full=3) == expected
+
+
+def test_missing_level_falls_back_to_next_larger():
+    with using_budget("small"):
+        assert budget(tiny=1, full=3) == 3
+    with using_budget("tiny"):
+        assert budget(small=2, full=3) == 2
+        assert budget(full=3) == 3
+
+
+def test_default_is_full(monkeypatch):
+    monkeypatch.delenv("RLPRACTICE_BUDGET", raising=False)
+    assert current_budget() == "full"
+    assert budget(tiny=1, full=3) == 3
+
+
+def test_env_var_is_read(monkeypatch):
+    monkeypatch.setenv("RLPRACTICE_BUDGET", "small")
+    assert budget(tiny=1, small=2, full=3) == 2
+
+
+def test_unknown_budget_lists_valid_names(monkeypatch):
+    monkeypatch.setenv("RLPRACTICE_BUDGET", "huge")
+    with pytest.raises(ValueError, match="tiny, small, full"):
+        budget(tiny=1, full=2)
+    with pytest.raises(ValueError, match="huge"):
+        current_budget()
+    with pytest.raises(ValueError, match="unknown budget"), using_budget("medium"):
+        pass
+
+
+def test_no_value_for_level_or_larger_is_an_error():
+    with using_budget("full"), pytest.raises(ValueError, match="full"):
+        budget(tiny=1, small=2)
+    with pytest.raises(ValueError, match="at least one"):
+        budget()
+
+
+def test_using_budget_restores(monkeypatch):
+    monkeypatch.setenv("RLPRACTICE_BUDGET", "tiny")
+    with using_budget("full"):
+        assert current_budget() == "full"
+    assert current_budget() == "tiny"
