@@ -1,4 +1,4 @@
-"""rlpractice: the companion package of *Selected topics in reinforcement learning: practical hands-on*.
+"""rlpractice: companion package of *Selected topics in reinforcement learning: practical hands-on*.
 
 Importing the package is cheap: torch, transformers and the chapter modules load only when used,
 e.g. `from rlpractice import cartpole` or `import rlpractice.irl`.

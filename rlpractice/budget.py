@@ -33,7 +33,8 @@ def budget(*, tiny: T | None = None, small: T | None = None, full: T | None = No
     """The value given for the current budget.
 
     A level that is not given falls back to the next larger one that is, so
-    `budget(tiny=30, full=1000)` is 1000 at `small`. At least the largest level in use must be given.
+    `budget(tiny=30, full=1000)` is 1000 at `small`.
+    The level in use, or a larger one, must be given.
     """
     values = {"tiny": tiny, "small": small, "full": full}
     if all(v is None for v in values.values()):

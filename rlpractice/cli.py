@@ -104,9 +104,8 @@ def main(argv: list[str] | None = None) -> int:
     except ValueError as exc:
         print(f"rlpractice: error: {exc}", file=sys.stderr)
         return 2
-    print(
-        f"wrote {out / 'metrics.json'} and {len(metrics['figures'])} figure(s) in {metrics['wall_seconds']:.1f} s"
-    )
+    n_figures, seconds = len(metrics["figures"]), metrics["wall_seconds"]
+    print(f"wrote {out / 'metrics.json'} and {n_figures} figure(s) in {seconds:.1f} s")
     return 0
 
 

@@ -40,7 +40,7 @@ def seed_everything(seed: int, *, deterministic_torch: bool = False) -> None:
     """
     seed = _check_seed(seed)
     random.seed(seed)
-    np.random.seed(seed % 2**32)
+    np.random.seed(seed % 2**32)  # noqa: NPY002 (other libraries still draw from it)
     os.environ["PYTHONHASHSEED"] = str(seed)
     torch = sys.modules.get("torch")
     if torch is None:

@@ -1,4 +1,4 @@
-"""The notebooks are the textbook: committed without outputs, and in the chapter shape of DESIGN.md."""
+"""The notebooks are the textbook: committed without outputs, in the chapter shape of DESIGN.md."""
 
 import json
 from pathlib import Path
@@ -43,6 +43,6 @@ def test_chapter_shape(path):
     positions = [
         next((i for i, h in enumerate(headings) if h.startswith(s)), None) for s in SECTIONS
     ]
-    assert None not in positions, f"missing sections: {dict(zip(SECTIONS, positions))}"
+    assert None not in positions, f"missing sections: {dict(zip(SECTIONS, positions, strict=True))}"
     assert positions == sorted(positions), "sections out of the book's order"
     assert any(c["cell_type"] == "code" and "assert " in "".join(c["source"]) for c in cells)

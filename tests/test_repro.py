@@ -22,7 +22,8 @@ def test_spawn_seeds_are_distinct_and_repeatable():
 
 def test_seed_everything_repeats_python_numpy_torch():
     def draw():
-        return random.random(), np.random.rand(), torch.rand(1).item()
+        legacy = np.random.rand()  # noqa: NPY002
+        return random.random(), legacy, torch.rand(1).item()
 
     seed_everything(11)
     first = draw()
