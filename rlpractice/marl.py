@@ -505,6 +505,8 @@ def match_outcome(
     solved = np.linalg.solve(system, np.stack([goal_a, goal_b, np.ones(N_STATES)], axis=1))
     start = list(soccer.START_STATES)
     p_a, p_b, length = solved[start].mean(axis=0)
+    # the linear solve can leave -1e-17 where a probability is 0
+    p_a, p_b = max(p_a, 0.0), max(p_b, 0.0)
     decided = p_a + p_b
     return Outcome(
         float(p_a),
@@ -661,18 +663,25 @@ def table3(
     seeds: Sequence[int],
     test_steps: int = 100_000,
     challenger_steps: int = 1_000_000,
+    checkpoints: int = 1,
     progress=None,
-) -> dict[str, dict[str, np.ndarray]]:
-    """Train every setting once per seed and `evaluate` it. Returns
-    {setting: {metric: array over seeds}}. `progress`: optional wrapper for the loop."""
+) -> tuple[dict[str, dict[str, np.ndarray]], dict[str, list[dict]]]:
+    """Train every setting once per seed (with `learning_curve`) and `evaluate` it.
+
+    Returns (table, curves): table[setting][metric] is an array over seeds; curves[setting] the
+    list of learning curves, one per seed. `progress`: optional wrapper for the job loop.
+    """
     jobs = [(setting, seed) for setting in SETTINGS for seed in seeds]
     results: dict[str, dict[str, list]] = {s: {} for s in SETTINGS}
+    curves: dict[str, list[dict]] = {s: [] for s in SETTINGS}
     for setting, seed in progress(jobs) if progress else jobs:
         rng = make_rng(seed)
-        player_a, player_b = make_players(setting, steps=steps)
-        train(player_a, player_b, steps=steps, seed=rng)
-        for key, value in evaluate(
-            player_a, seed=rng, test_steps=test_steps, challenger_steps=challenger_steps
-        ).items():
+        curve = learning_curve(setting, steps=steps, checkpoints=checkpoints, seed=rng)
+        scores = evaluate(
+            curve.pop("player"), seed=rng, test_steps=test_steps, challenger_steps=challenger_steps
+        )
+        curves[setting].append(curve)
+        for key, value in scores.items():
             results[setting].setdefault(key, []).append(value)
-    return {s: {k: np.array(v) for k, v in m.items()} for s, m in results.items()}
+    table = {s: {k: np.array(v) for k, v in m.items()} for s, m in results.items()}
+    return table, curves

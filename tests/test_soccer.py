@@ -1,0 +1,242 @@
+"""Littman's soccer: every rule on hand-built positions, the exact model, the PettingZoo env."""
+
+import numpy as np
+import pytest
+from pettingzoo.test import parallel_api_test, parallel_seed_test
+
+from rlpractice import soccer
+from rlpractice.soccer import EAST, NORTH, SOUTH, STAND, WEST, cell, decode, encode, move_rules
+
+A_BALL, B_BALL = soccer.BALL_A, soccer.BALL_B
+
+
+def state(a, b, ball):
+    """State from (row, col) of A and B and who has the ball (0 A, 1 B)."""
+    return encode(cell(*a), cell(*b), ball)
+
+
+def both_orders(s, action_a, action_b, **kw):
+    return [move_rules(s, action_a, action_b, a_first, **kw) for a_first in (True, False)]
+
+
+def test_state_index_layout():
+    s = state((1, 3), (2, 1), B_BALL)
+    assert s == 400 * 1 + 20 * 8 + 11
+    assert decode(s) == (8, 11, 1)
+    assert soccer.START_STATES == (20 * 8 + 11, 400 + 20 * 8 + 11)
+    assert soccer.VALID.sum() == 760
+    assert not soccer.VALID[20 * 7 + 7] and not soccer.VALID[400 + 20 * 3 + 3]
+    for s in range(soccer.N_STATES):
+        if soccer.VALID[s]:
+            assert encode(*decode(s)) == s
+
+
+def test_plain_moves_and_standing():
+    s = state((1, 3), (2, 1), A_BALL)
+    for result in both_orders(s, NORTH, EAST):
+        assert result == (state((0, 3), (2, 2), A_BALL), 0.0, False)
+    assert move_rules(s, STAND, STAND, True) == (s, 0.0, False)
+    assert move_rules(s, SOUTH, WEST, False) == (state((2, 3), (2, 0), A_BALL), 0.0, False)
+
+
+def test_walls_keep_players_in_place():
+    s = state((0, 0), (3, 4), A_BALL)
+    for result in both_orders(s, NORTH, SOUTH):
+        assert result == (s, 0.0, False)
+    # the carrier in row 0 or 3 cannot score: the goal mouth is rows 1-2 only
+    for s, a, b in [
+        (state((0, 0), (2, 2), A_BALL), WEST, STAND),
+        (state((3, 0), (2, 2), A_BALL), WEST, STAND),
+        (state((2, 2), (0, 4), B_BALL), STAND, EAST),
+        (state((2, 2), (3, 4), B_BALL), STAND, EAST),
+    ]:
+        for result in both_orders(s, a, b):
+            assert result == (s, 0.0, False)
+    # a player without the ball walks into the goal mouth: a wall, no goal
+    s = state((1, 0), (2, 4), B_BALL)
+    assert move_rules(s, WEST, STAND, True) == (s, 0.0, False)
+    s = state((2, 0), (1, 4), A_BALL)
+    assert move_rules(s, STAND, EAST, True) == (s, 0.0, False)
+
+
+@pytest.mark.parametrize("row", [1, 2])
+def test_scoring_only_by_the_carrier_from_rows_1_and_2(row):
+    s = state((row, 0), (3, 3), A_BALL)
+    for _, reward, goal in both_orders(s, WEST, NORTH):
+        assert goal and reward == 1.0
+    s = state((0, 2), (row, 4), B_BALL)
+    for _, reward, goal in both_orders(s, EAST, EAST):
+        assert goal and reward == -1.0
+
+
+def test_the_opponents_goal_is_a_wall_unless_own_goals():
+    s = state((1, 4), (3, 0), A_BALL)  # A carries the ball into B's goal mouth
+    assert move_rules(s, EAST, STAND, True) == (s, 0.0, False)
+    assert move_rules(s, EAST, STAND, True, own_goals=True)[1:] == (-1.0, True)
+    s = state((0, 3), (2, 0), B_BALL)  # B carries the ball into A's goal mouth
+    assert move_rules(s, STAND, WEST, False) == (s, 0.0, False)
+    assert move_rules(s, STAND, WEST, False, own_goals=True)[1:] == (1.0, True)
+    # the transition tables agree
+    for own_goals, expected in ((False, 0.0), (True, -1.0)):
+        next_state, reward_a = soccer.transition_table(own_goals)
+        s = state((1, 4), (3, 0), A_BALL)
+        assert reward_a[s, EAST, STAND, 0] == expected
+        assert (next_state[s, EAST, STAND, 0] < 0) == own_goals
+
+
+def test_carrier_bumping_into_a_standing_defender_loses_the_ball():
+    s = state((1, 2), (1, 1), A_BALL)
+    for result in both_orders(s, WEST, STAND):
+        assert result == (state((1, 2), (1, 1), B_BALL), 0.0, False)
+
+
+def test_defender_bumping_into_the_carrier_takes_nothing():
+    s = state((1, 2), (1, 1), B_BALL)  # A has no ball and runs into B
+    for result in both_orders(s, WEST, STAND):
+        assert result == (s, 0.0, False)
+
+
+def test_bump_outcome_depends_on_the_move_order():
+    # A (ball) at (1,2) and B at (1,0) both head for (1,1)
+    s = state((1, 2), (1, 0), A_BALL)
+    a_first, b_first = both_orders(s, WEST, EAST)
+    # A moves first into (1,1); B then bumps into A: B stays, the stationary A keeps the ball
+    assert a_first == (state((1, 1), (1, 0), A_BALL), 0.0, False)
+    # B moves first into (1,1); A then bumps into B: A stays and loses the ball to B
+    assert b_first == (state((1, 2), (1, 1), B_BALL), 0.0, False)
+
+
+def test_head_on_swap_leaves_the_ball_with_the_second_mover():
+    # each tries to step onto the other: the first mover bumps (ball to the stationary
+    # player), then the second mover bumps into the still-standing first (ball back to it)
+    s = state((1, 1), (1, 2), A_BALL)
+    a_first, b_first = both_orders(s, EAST, WEST)
+    assert a_first == (state((1, 1), (1, 2), A_BALL), 0.0, False)
+    assert b_first == (state((1, 1), (1, 2), B_BALL), 0.0, False)
+
+
+def test_goal_by_the_first_mover_ends_the_step():
+    s = state((2, 0), (1, 0), A_BALL)  # B stands beside A, who shoots
+    for _, reward, goal in both_orders(s, WEST, SOUTH):
+        assert goal and reward == 1.0
+    # B moving first onto A's square just bumps; A still scores
+    assert move_rules(s, WEST, SOUTH, False)[1:] == (1.0, True)
+
+
+def test_transition_table_matches_move_rules_and_is_zero_sum_with_goals():
+    next_state, reward_a = soccer.transition_table()
+    rng = np.random.default_rng(0)
+    valid = np.flatnonzero(soccer.VALID)
+    for s in rng.choice(valid, 200):
+        a, b, order = rng.integers(5), rng.integers(5), rng.integers(2)
+        s_next, r, goal = move_rules(int(s), int(a), int(b), order == 0)
+        assert next_state[s, a, b, order] == (-1 if goal else s_next)
+        assert reward_a[s, a, b, order] == r
+    assert np.all((reward_a != 0) == (next_state < 0))
+    assert np.all(np.abs(reward_a) <= 1)
+    assert not next_state.flags.writeable
+
+
+def test_exact_transition_model_against_simulated_frequencies():
+    env = soccer.LittmanSoccer(draw_prob=0.1)
+    n = 4000
+    cases = [
+        (state((1, 2), (1, 0), A_BALL), WEST, EAST),  # order-dependent bump
+        (state((1, 0), (2, 1), A_BALL), WEST, NORTH),  # a goal in either order
+        (state((2, 1), (1, 1), A_BALL), NORTH, SOUTH),  # head-on in a column
+    ]
+    for case_index, (s, a, b) in enumerate(cases):
+        model = soccer.transition_probabilities(s, a, b, draw_prob=0.1)
+        assert sum(model.values()) == pytest.approx(1.0)
+        counts: dict = {}
+        env.reset(seed=case_index)
+        for _ in range(n):
+            env.reset(options={"state": s})
+            obs, rewards, term, trunc, _ = env.step({"A": a, "B": b})
+            event = "goal" if term["A"] else "draw" if trunc["A"] else "play"
+            key = (obs["A"], rewards["A"], event)
+            counts[key] = counts.get(key, 0) + 1
+        assert set(counts) <= set(model)
+        for key, p in model.items():
+            freq = counts.get(key, 0) / n
+            assert abs(freq - p) < 5 * np.sqrt(p * (1 - p) / n) + 1e-9, (key, freq, p)
+
+
+def test_reset_assigns_the_ball_at_random_and_starts_from_littmans_board():
+    env = soccer.LittmanSoccer()
+    balls = []
+    for seed in range(400):
+        obs, infos = env.reset(seed=seed)
+        assert obs["A"] == obs["B"] == env.state()
+        assert env.state() in soccer.START_STATES
+        cell_a, cell_b, ball = decode(env.state())
+        assert (cell_a, cell_b) == (cell(1, 3), cell(2, 1))
+        balls.append(ball)
+    assert 0.4 < np.mean(balls) < 0.6
+    obs, _ = env.reset(seed=0, options={"state": 123})
+    assert obs == {"A": 123, "B": 123}
+
+
+def test_goal_terminates_draw_truncates_and_rewards_are_zero_sum():
+    env = soccer.LittmanSoccer(draw_prob=0.0)
+    env.reset(seed=0, options={"state": state((1, 0), (3, 3), A_BALL)})
+    _, rewards, term, trunc, _ = env.step({"A": WEST, "B": STAND})
+    assert rewards == {"A": 1.0, "B": -1.0} and all(term.values()) and not any(trunc.values())
+    assert env.agents == []
+    env = soccer.LittmanSoccer(draw_prob=1.0)
+    env.reset(seed=0)
+    _, rewards, term, trunc, _ = env.step({"A": STAND, "B": STAND})
+    assert rewards == {"A": 0.0, "B": 0.0} and all(trunc.values()) and not any(term.values())
+    env = soccer.LittmanSoccer()
+    rng = np.random.default_rng(1)
+    env.reset(seed=1)
+    for _ in range(3000):
+        if not env.agents:
+            env.reset()
+        _, rewards, *_ = env.step({"A": int(rng.integers(5)), "B": int(rng.integers(5))})
+        assert rewards["A"] + rewards["B"] == 0.0
+
+
+def test_pettingzoo_api_and_seeding():
+    parallel_api_test(soccer.LittmanSoccer(), num_cycles=300)
+    parallel_seed_test(lambda: soccer.LittmanSoccer(), num_cycles=300)
+
+
+def test_bad_inputs_name_the_argument():
+    s = soccer.START_STATES[0]
+    with pytest.raises(ValueError, match="action_a"):
+        move_rules(s, 5, 0, True)
+    with pytest.raises(ValueError, match="action_b"):
+        move_rules(s, 0, -1, True)
+    env = soccer.LittmanSoccer()
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match="action_a"):
+        env.step({"A": 7, "B": 0})
+    with pytest.raises(ValueError, match="actions"):
+        env.step({"A": 0})
+    with pytest.raises(ValueError, match="state"):
+        env.reset(options={"state": 800})
+    with pytest.raises(ValueError, match="state"):
+        env.reset(options={"state": 0})  # both players on cell 0
+    with pytest.raises(ValueError, match="draw_prob"):
+        soccer.LittmanSoccer(draw_prob=1.5)
+    with pytest.raises(ValueError, match="cell_a"):
+        encode(20, 0, 0)
+    with pytest.raises(ValueError, match="ball"):
+        encode(1, 0, 2)
+    with pytest.raises(ValueError, match="row, col"):
+        cell(4, 0)
+    with pytest.raises(ValueError, match="policy"):
+        soccer.draw_board(s, policy=np.ones(4) / 4)
+
+
+def test_board_renderer_and_rgb_render():
+    import matplotlib.pyplot as plt
+
+    ax = soccer.draw_board(soccer.START_STATES[1], policy=np.array([0.5, 0.5, 0, 0, 0]))
+    assert len(ax.patches) > 20
+    plt.close(ax.figure)
+    env = soccer.LittmanSoccer(render_mode="rgb_array")
+    env.reset(seed=0)
+    image = env.render()
+    assert image.ndim == 3 and image.shape[2] == 3 and image.dtype == np.uint8
