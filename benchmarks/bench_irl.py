@@ -1,0 +1,208 @@
+"""MaxEnt (maximum causal entropy) IRL: rlpractice against imitation's tabular MCE IRL.
+
+Command (from the repository root, with the project's venv active):
+
+    OPENBLAS_NUM_THREADS=1 python benchmarks/bench_irl.py
+
+Options: `--sizes 5 10 20 32`, `--repeats 3` (medians over repeats for rlpractice and LP IRL;
+imitation runs `--imitation-repeats 1` times, as it takes minutes at 32 x 32), `--seed 0`.
+
+Set-up for the peer (once): imitation pins gymnasium 0.29, which conflicts with this package's
+gymnasium 1.x, so it lives in its own virtual environment, with a CPU torch installed first:
+
+    python -m venv .venv-imitation
+    .venv-imitation/bin/pip install torch==2.13.0
+    .venv-imitation/bin/pip install imitation
+
+This script runs the imitation side in that environment as a subprocess (the same file, with
+`--imitation-worker`; that mode imports only numpy, torch, seals and imitation). Without it the
+imitation columns are skipped with a message. `IMITATION_PYTHON=/path/to/python` overrides it.
+
+The task, per grid size N: slip 0.3, reward 1 at the bottom-right goal (absorbing), uniform start
+distribution, horizon H = 3N, 1000 demonstrations of the soft-optimal expert for that reward.
+Both sides get the same P, the same demonstrations' visitation counts (over the H + 1 steps) and
+one-hot features, and stop when the max-norm visitation mismatch is <= 1e-3. Time to convergence
+is measured inside each process (imports excluded). Normalised EVD (gamma = 0.99, from the start
+distribution) is computed here for both learned rewards by the same function. LP IRL (Ng &
+Russell section 3) is timed on the same P with the true reward's optimal policy.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
+
+import numpy as np  # noqa: E402 (after the thread settings, which BLAS reads at import)
+
+ROOT = Path(__file__).resolve().parents[1]
+IMITATION_PYTHON = Path(os.environ.get("IMITATION_PYTHON", ROOT / ".venv-imitation/bin/python"))
+TOL = 1e-3
+GAMMA_EVD = 0.99
+IMITATION_LR = 0.1
+IMITATION_MAX_ITER = 20_000
+
+
+def imitation_worker(task: Path, out: Path) -> None:
+    """The peer side: imitation's MCEIRL with a linear reward on one-hot observations."""
+    import torch
+    from imitation.algorithms import mce_irl
+    from imitation.rewards import reward_nets
+    from seals import base_envs
+
+    torch.set_num_threads(1)
+    data = np.load(task)
+    P, demo_om, start = data["P"], data["demo_visitation"], data["start_dist"]
+    n_states = P.shape[1]
+    env = base_envs.TabularModelPOMDP(
+        transition_matrix=np.ascontiguousarray(P.transpose(1, 0, 2)),  # (S, A, S) there
+        observation_matrix=np.eye(n_states, dtype=np.float32),
+        reward_matrix=np.zeros(n_states),
+        horizon=int(data["horizon"]),
+        initial_state_dist=start,
+    )
+    rng = np.random.default_rng(int(data["seed"]))
+    torch.manual_seed(int(data["seed"]))
+    net = reward_nets.BasicRewardNet(
+        env.observation_space,
+        env.action_space,
+        hid_sizes=[],
+        use_action=False,
+        use_done=False,
+        use_next_state=False,
+    )
+    trainer = mce_irl.MCEIRL(
+        demo_om,
+        env,
+        net,
+        rng,
+        optimizer_kwargs={"lr": IMITATION_LR},
+        linf_eps=TOL,
+        log_interval=None,
+    )
+    start_time = time.perf_counter()
+    visitation = trainer.train(max_iter=IMITATION_MAX_ITER)
+    seconds = time.perf_counter() - start_time
+    with torch.no_grad():
+        obs = torch.as_tensor(env.observation_matrix, dtype=net.dtype)
+        reward = mce_irl.squeeze_r(net(obs, None, None, None)).numpy().astype(float)
+    mismatch = float(np.abs(visitation - demo_om).max())
+    result = {"seconds": seconds, "reward": reward.tolist(), "mismatch": mismatch}
+    out.write_text(json.dumps(result))
+
+
+def run_imitation(task: dict, tmp: Path) -> dict | None:
+    path, out = tmp / "task.npz", tmp / "result.json"
+    np.savez(path, **task)
+    env = {**os.environ, "OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1"}
+    cmd = [str(IMITATION_PYTHON), __file__, "--imitation-worker", str(path), str(out)]
+    proc = subprocess.run(cmd, env=env, capture_output=True, text=True)
+    if proc.returncode != 0:
+        print(f"imitation worker failed:\n{proc.stderr[-2000:]}", file=sys.stderr)
+        return None
+    return json.loads(out.read_text())
+
+
+def main() -> None:
+    from rlpractice import irl
+    from rlpractice.gridworld import GridWorld
+
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--sizes", type=int, nargs="+", default=[5, 10, 20, 32])
+    parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--imitation-repeats", type=int, default=1)
+    parser.add_argument("--seed", type=int, default=0)
+    args = parser.parse_args()
+    have_imitation = IMITATION_PYTHON.exists()
+    if not have_imitation:
+        print(f"imitation skipped: {IMITATION_PYTHON} is missing (see this script's docstring)")
+    # compile the numba kernels before any timing
+    irl.maxent_irl(GridWorld(3).P, [np.array([0, 1, 2])])
+    rows = []
+    with tempfile.TemporaryDirectory() as tmp:
+        for N in args.sizes:
+            world = GridWorld(N, slip=0.3)
+            P, R, H = world.P, world.goal_reward(), 3 * N
+            start = np.full(world.n_states, 1.0 / world.n_states)
+            demos = irl.soft_expert_demos(P, R, 1000, H, start, args.seed)
+
+            def evd(reward, P=P, R=R, start=start):
+                return irl.expected_value_difference(
+                    P, R, reward, gamma=GAMMA_EVD, start_dist=start
+                ).normalized
+
+            ours_t = []
+            for _ in range(args.repeats):
+                t0 = time.perf_counter()
+                res = irl.maxent_irl(P, demos, start_dist=start, tol=TOL, max_iters=5000)
+                ours_t.append(time.perf_counter() - t0)
+            _, expert = irl.value_iteration(P, R, GAMMA_EVD)
+            lp_t = []
+            for _ in range(args.repeats):
+                t0 = time.perf_counter()
+                lp_reward = irl.lp_irl(P, expert, gamma=GAMMA_EVD, l1=1.05)
+                lp_t.append(time.perf_counter() - t0)
+            row = {
+                "N": N,
+                "ours_s": float(np.median(ours_t)),
+                "ours_iters": res.iterations,
+                "ours_mismatch": res.mismatch_history[-1],
+                "ours_evd": evd(res.reward),
+                "lp_s": float(np.median(lp_t)),
+                "lp_evd": evd(lp_reward),
+                "lp_certified": irl.certifies_optimal(P, expert, lp_reward, GAMMA_EVD),
+            }
+            if have_imitation:
+                task = {
+                    "P": P,
+                    "demo_visitation": res.demo_visitation,
+                    "start_dist": start,
+                    "horizon": H,
+                    "seed": args.seed,
+                }
+                results = [run_imitation(task, Path(tmp)) for _ in range(args.imitation_repeats)]
+                if all(r is not None for r in results):
+                    row["imit_s"] = float(np.median([r["seconds"] for r in results]))
+                    row["imit_mismatch"] = results[-1]["mismatch"]
+                    row["imit_evd"] = evd(np.array(results[-1]["reward"]))
+            rows.append(row)
+            print(json.dumps(row), flush=True)
+    print_table(rows)
+
+
+def print_table(rows: list[dict]) -> None:
+    head = (
+        f"{'N':>3} {'ours s':>8} {'iters':>6} {'EVD':>7} | {'imitation s':>11} {'EVD':>7} "
+        f"{'mismatch':>9} | {'speed-up':>8} {'dEVD':>8} | {'LP s':>6} {'LP EVD':>7} {'cert':>5}"
+    )
+    print("\n" + head + "\n" + "-" * len(head))
+    for r in rows:
+        if "imit_s" in r:
+            peer = f"{r['imit_s']:11.2f} {r['imit_evd']:7.4f} {r['imit_mismatch']:9.2e}"
+            ratio = f"{r['imit_s'] / r['ours_s']:7.1f}x {r['ours_evd'] - r['imit_evd']:+8.4f}"
+        else:
+            peer, ratio = f"{'skipped':>11} {'':7} {'':9}", f"{'':8} {'':8}"
+        print(
+            f"{r['N']:3d} {r['ours_s']:8.2f} {r['ours_iters']:6d} {r['ours_evd']:7.4f} | {peer} | "
+            f"{ratio} | {r['lp_s']:6.2f} {r['lp_evd']:7.4f} {r['lp_certified']!s:>5}"
+        )
+    print(
+        "\nspeed-up = imitation time / ours (same run, same P and visitation);"
+        " dEVD = our normalised EVD - imitation's (gamma 0.99);"
+        " LP = Ng & Russell section 3, l1 1.05"
+    )
+
+
+if __name__ == "__main__":
+    if len(sys.argv) == 4 and sys.argv[1] == "--imitation-worker":
+        imitation_worker(Path(sys.argv[2]), Path(sys.argv[3]))
+    else:
+        main()

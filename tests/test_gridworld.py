@@ -1,0 +1,159 @@
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+from rlpractice import gridworld
+from rlpractice.gridworld import (
+    ENV_ID,
+    GridWorld,
+    GridWorldEnv,
+    book_demos,
+    noisy_expert_demos,
+    sample_trajectories,
+    shortest_path_policy,
+    transition_tensor,
+    validate_demos,
+)
+
+UP, DOWN, LEFT, RIGHT = range(4)
+
+
+def test_deterministic_moves_corners_and_walls():
+    # 3 x 3: 0 1 2 / 3 4 5 / 6 7 8, row 0 on top
+    P = transition_tensor(3, 0.0)
+    assert P[UP, 4, 1] == 1 and P[DOWN, 4, 7] == 1 and P[LEFT, 4, 3] == 1 and P[RIGHT, 4, 5] == 1
+    assert P[UP, 0, 0] == 1 and P[LEFT, 0, 0] == 1  # top-left corner: walls keep it put
+    assert P[RIGHT, 0, 1] == 1 and P[DOWN, 0, 3] == 1
+    assert P[DOWN, 8, 8] == 1 and P[RIGHT, 8, 8] == 1  # bottom-right corner
+    assert P[RIGHT, 2, 2] == 1 and P[UP, 2, 2] == 1 and P[LEFT, 2, 1] == 1
+
+
+def test_slip_hand_worked():
+    slip = 0.2
+    P = transition_tensor(3, slip)
+    # centre, intended right: 1 - slip + slip/4 there, slip/4 to each other neighbour
+    np.testing.assert_allclose(P[RIGHT, 4, [5, 1, 7, 3]], [1 - slip + slip / 4] + [slip / 4] * 3)
+    # top-left corner, intended up (a wall): the up and left slips stay put as well
+    np.testing.assert_allclose(P[UP, 0, [0, 1, 3]], [1 - slip + 2 * slip / 4, slip / 4, slip / 4])
+    # top edge, intended down: only the up-slip hits the wall
+    np.testing.assert_allclose(P[DOWN, 1, [1, 4, 0, 2]], [0.05, 0.85, 0.05, 0.05])
+
+
+@pytest.mark.parametrize("size,slip", [(2, 0.3), (4, 0.0), (5, 0.3), (7, 1.0)])
+def test_rows_are_distributions(size, slip):
+    P = transition_tensor(size, slip)
+    assert P.shape == (4, size * size, size * size)
+    np.testing.assert_allclose(P.sum(axis=2), 1.0)
+    assert (P >= 0).all()
+
+
+def test_absorbing_goal_and_sparse_form():
+    world = GridWorld(4, slip=0.3, goal=5)
+    np.testing.assert_array_equal(world.P[:, 5, 5], 1.0)
+    assert world.P[:, 5].sum() == 4
+    open_goal = GridWorld(4, slip=0.3, goal=5, absorbing_goal=False)
+    assert open_goal.P[UP, 5, 5] < 1
+    for a in range(4):
+        np.testing.assert_array_equal(world.P_sparse[a].toarray(), world.P[a])
+
+
+def test_coordinates():
+    world = GridWorld(5)
+    assert world.goal == 24
+    assert world.to_state(0, 4) == 4  # top-right
+    assert world.to_state(4, 0) == 20  # bottom-left
+    assert world.to_coords(7) == (1, 2)
+    for s in range(world.n_states):
+        assert world.to_state(*world.to_coords(s)) == s
+
+
+@pytest.mark.parametrize(
+    "kwargs,name",
+    [
+        ({"size": 1}, "size"),
+        ({"size": 3.0}, "size"),
+        ({"size": 3, "slip": 1.5}, "slip"),
+        ({"size": 3, "start": 9}, "start"),
+        ({"size": 3, "goal": -1}, "goal"),
+    ],
+)
+def test_bad_world_rejected(kwargs, name):
+    size = kwargs.pop("size")
+    with pytest.raises(ValueError, match=name):
+        GridWorld(size, **kwargs)
+    with pytest.raises(ValueError, match="outside"):
+        GridWorld(3).to_state(3, 0)
+
+
+def test_validate_demos():
+    P = GridWorld(3).P
+    assert validate_demos(P, [np.array([0, 1, 4, 5, 5])])[0].dtype == np.int64
+    with pytest.raises(ValueError, match=r"demos\[1\].*from state 0 to 2"):
+        validate_demos(P, [np.array([0, 1]), np.array([0, 2])])
+    with pytest.raises(ValueError, match="outside"):
+        validate_demos(P, [np.array([0, 9])])
+    with pytest.raises(ValueError, match="integer"):
+        validate_demos(P, [np.array([0.0, 1.0])])
+    with pytest.raises(ValueError, match="at least one"):
+        validate_demos(P, [])
+    with pytest.raises(ValueError, match="P must"):
+        validate_demos(np.ones((4, 3, 3)), [np.array([0])])
+
+
+def test_shortest_path_expert_reaches_goal_in_manhattan_distance():
+    world = GridWorld(6, start=0, goal=33)
+    policy = shortest_path_policy(world)
+    s, steps = world.start, 0
+    while s != world.goal:
+        s = int(np.argmax(world.P[policy[s], s]))
+        steps += 1
+    assert steps == 5 + 3  # |row 5 - 0| + |col 3 - 0|
+
+
+def test_noisy_expert():
+    world = GridWorld(5)
+    clean = noisy_expert_demos(world, 3, noise_prob=0.0, rng=0)
+    assert all(len(d) == 9 and d[-1] == 24 for d in clean)
+    noisy = noisy_expert_demos(world, 20, noise_prob=0.5, rng=1)
+    validate_demos(world.P, noisy)
+    assert max(len(d) for d in noisy) > 9  # random moves make detours
+    with pytest.raises(ValueError, match="noise_prob"):
+        noisy_expert_demos(world, 1, noise_prob=2.0)
+
+
+def test_book_demos():
+    world = GridWorld(5)
+    for which, count in ((1, 6), (2, 11)):
+        demos = validate_demos(world.P, book_demos(which))
+        assert len(demos) == count and all(d[-1] == 24 for d in demos)
+        # every move is one of the two that shorten the path to the bottom-right corner
+        assert all(np.isin(np.diff(d), [1, 5]).all() for d in demos)
+    with pytest.raises(ValueError, match="which"):
+        book_demos(3)
+
+
+def test_sampled_transitions_follow_P():
+    world = GridWorld(3, slip=0.3)
+    paths = sample_trajectories(world.P, np.full(9, RIGHT), 4, 1, 20_000, rng=0)
+    freq = np.bincount(paths[:, 1], minlength=9) / len(paths)
+    np.testing.assert_allclose(freq, world.P[RIGHT, 4], atol=0.015)
+    assert (paths[:, 0] == 4).all()
+
+
+def test_gymnasium_env():
+    env = gym.make(ENV_ID, size=4, slip=0.0)
+    check_env(env.unwrapped)
+    obs, _ = env.reset(seed=0)
+    assert obs == 0
+    reward = terminated = None
+    for action in (DOWN, DOWN, DOWN, RIGHT, RIGHT, RIGHT):
+        obs, reward, terminated, truncated, _ = env.step(action)
+    assert obs == 15 and reward == 1.0 and terminated
+    assert GridWorldEnv(3, render_mode="ansi").render().startswith("A . .")
+    with pytest.raises(ValueError, match="reward"):
+        GridWorldEnv(3, reward=np.zeros(4))
+
+
+def test_registered_on_import():
+    assert ENV_ID == gridworld.ENV_ID and ENV_ID in gym.registry
