@@ -1,0 +1,51 @@
+"""Chapter 4: RLHF end to end with TRL and PEFT (pretrained LM, reward model, RL, judging).
+
+`import rlpractice.rlhf` is cheap: torch, transformers and TRL load on first use of a name.
+
+    profile = load_profile()                     # "auto": the book's hub models, or offline "tiny"
+    result = finetune(profile, algorithm="grpo", steps=100, seed=0)
+    evaluate(profile, result.model, n=256, seed=0)
+    compare(profile, profile.policy, result.model, n=8, seed=0)
+"""
+
+from __future__ import annotations
+
+import importlib
+import os
+from typing import Any
+
+# Before any Hugging Face library is imported: no telemetry, quiet tokenizers threads.
+os.environ.setdefault("HF_HUB_DISABLE_TELEMETRY", "1")
+os.environ.setdefault("TOKENIZERS_PARALLELISM", "false")
+
+_NAMES = {
+    "Profile": "profiles",
+    "load_profile": "profiles",
+    "hub_reachable": "profiles",
+    "resolve_profile": "profiles",
+    "cache_root": "profiles",
+    "ClassifierReward": "reward",
+    "ShortResponsePenalty": "reward",
+    "RewardModelResult": "reward",
+    "train_reward_model": "reward",
+    "pairwise_accuracy": "reward",
+    "RLHFResult": "train",
+    "finetune": "train",
+    "evaluate": "judge",
+    "compare": "judge",
+    "generate": "judge",
+    "sequence_kl": "judge",
+    "vader_scores": "judge",
+}
+
+__all__ = sorted(_NAMES)
+
+
+def __getattr__(name: str) -> Any:
+    if name in _NAMES:
+        return getattr(importlib.import_module(f"{__name__}.{_NAMES[name]}"), name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(_NAMES))
