@@ -63,38 +63,40 @@ def _bounds(M, pi, q):
 
 @njit(cache=True)
 def _normalise(x):
-    out = np.maximum(x, 0.0)
-    total = out.sum()
-    if total <= 0.0:
-        return np.full(x.size, 1.0 / x.size)
-    return out / total
+    """x clipped at 0 and scaled to sum 1, in place (uniform if nothing is left)."""
+    total = 0.0
+    for i in range(x.size):
+        x[i] = max(x[i], 0.0)
+        total += x[i]
+    for i in range(x.size):
+        x[i] = x[i] / total if total > 0.0 else 1.0 / x.size
+    return x
 
 
 @njit(cache=True)
-def _simplex(M):
-    """Dense tableau simplex on the column player's LP.
+def _simplex(M, T, basis, pi, q):
+    """Dense tableau simplex on the column player's LP, writing pi (m,) and q (n,).
 
     With M' = M + shift >= 1 (so the value v' > 0): max 1^T y s.t. M' y <= 1, y >= 0. Then
     q = y / sum(y), v' = 1 / sum(y), and the row player's strategy is read off the duals
     (the reduced costs of the slacks). Pivots switch from Dantzig's to Bland's rule after
     `_DANTZIG_PIVOTS`, because Bland's rule never cycles and Q-tables are full of ties
-    (degenerate pivots broke a first, Dantzig-only attempt).
-    Returns (pi, q, ok).
+    (degenerate pivots broke a first, Dantzig-only attempt). `T` (m + 1, n + m + 1) and
+    `basis` (m,) are workspace, so the training loop allocates nothing per update.
+    Returns True if the simplex reached optimality.
     """
     m, n = M.shape
     shift = 1.0 - M.min()
     width = n + m + 1
-    T = np.zeros((m + 1, width))
+    T[:] = 0.0
     for i in range(m):
         for j in range(n):
             T[i, j] = M[i, j] + shift
         T[i, n + i] = 1.0
         T[i, width - 1] = 1.0
+        basis[i] = n + i
     for j in range(n):
         T[m, j] = -1.0
-    basis = np.empty(m, dtype=np.int64)
-    for i in range(m):
-        basis[i] = n + i
     ok = False
     for pivots in range(_MAX_PIVOTS):
         enter = -1
@@ -134,14 +136,14 @@ def _simplex(M):
                     for k in range(width):
                         T[i, k] -= factor * T[leave, k]
         basis[leave] = enter
-    y = np.zeros(n)
+    q[:] = 0.0
     for i in range(m):
         if basis[i] < n:
-            y[basis[i]] = T[i, width - 1]
-    x = np.empty(m)
-    for i in range(m):
-        x[i] = T[m, n + i]
-    return _normalise(x), _normalise(y), ok
+            q[basis[i]] = T[i, width - 1]
+        pi[i] = T[m, n + i]
+    _normalise(pi)
+    _normalise(q)
+    return ok
 
 
 @njit(cache=True)
@@ -226,17 +228,30 @@ def _kernels(M):
 
 
 @njit(cache=True)
-def _solve(M):
-    """Certified solution of the game M (m, n): (pi, q, value, gap, method), method 0 simplex,
+def _solve_into(M, T, basis, pi, q):
+    """Certified solution of the game M (m, n) written into pi (m,) and q (n,), with workspace
+    T (m + 1, n + m + 1) and basis (m,). Returns (value, gap, method): method 0 simplex,
     1 kernel enumeration; the value is `min_j (pi^T M)_j`, the one `pi` guarantees."""
     scale = max(1.0, np.abs(M).max())
-    pi, q, ok = _simplex(M)
+    ok = _simplex(M, T, basis, pi, q)
     lower, upper = _bounds(M, pi, q)
     if ok and upper - lower <= GAP_TOL * scale:
-        return pi, q, lower, upper - lower, 0
-    pi, q, gap = _kernels(M)
+        return lower, upper - lower, 0
+    pi_k, q_k, _ = _kernels(M)
+    pi[:] = pi_k
+    q[:] = q_k
     lower, upper = _bounds(M, pi, q)
-    return pi, q, lower, upper - lower, 1
+    return lower, upper - lower, 1
+
+
+@njit(cache=True)
+def _solve(M):
+    """`_solve_into` with fresh arrays: (pi, q, value, gap, method)."""
+    m, n = M.shape
+    pi = np.empty(m)
+    q = np.empty(n)
+    value, gap, method = _solve_into(M, np.empty((m + 1, n + m + 1)), np.empty(m, np.int64), pi, q)
+    return pi, q, value, gap, method
 
 
 def _check_matrix(M) -> np.ndarray:
@@ -276,10 +291,10 @@ def certified_solution(M) -> ZeroSumSolution:
     pi, q, value, gap, method = _solve(M)
     if gap <= GAP_TOL * scale:
         return ZeroSumSolution(pi, q, float(value), float(gap), ("simplex", "kernel")[method])
-    pi, _ = solve_zero_sum_linprog(M)
-    q, _ = solve_zero_sum_linprog(-M.T)
-    lower, upper = _bounds(M, _normalise(pi), _normalise(q))
-    return ZeroSumSolution(_normalise(pi), _normalise(q), float(lower), upper - lower, "linprog")
+    pi = _normalise(solve_zero_sum_linprog(M)[0])
+    q = _normalise(solve_zero_sum_linprog(-M.T)[0])
+    lower, upper = _bounds(M, pi, q)
+    return ZeroSumSolution(pi, q, float(lower), float(upper - lower), "linprog")
 
 
 def solve_zero_sum(M) -> tuple[np.ndarray, float]:

@@ -35,7 +35,7 @@ import numpy as np
 from numba import njit
 
 from rlpractice import soccer
-from rlpractice.games import _solve
+from rlpractice.games import _solve, _solve_into
 from rlpractice.repro import make_rng
 
 N_STATES, N_ACTIONS = soccer.N_STATES, soccer.N_ACTIONS
@@ -221,13 +221,13 @@ def _act(p, explore):
 
 
 @njit(cache=True)
-def _learn(kind, Q, V, pi, s, a, o, r, s_next, alpha, gamma):
-    """One update of a learner of `kind`; returns 1 if the LP fell back to kernel enumeration."""
+def _learn(kind, Q, V, pi, s, a, o, r, s_next, alpha, gamma, T, basis, q):
+    """One update of a learner of `kind`; returns 1 if the LP fell back to kernel enumeration.
+    T, basis, q: the solver's workspace."""
     target = r if s_next < 0 else r + gamma * V[s_next]  # no bootstrap past a goal
     if kind == _MINIMAX_Q:
         Q[s, a, o] = (1.0 - alpha) * Q[s, a, o] + alpha * target
-        p, _, v, _, method = _solve(Q[s])
-        pi[s, :] = p
+        v, _, method = _solve_into(Q[s], T, basis, pi[s], q)
         V[s] = v
         return method
     Q[s, a, 0] = (1.0 - alpha) * Q[s, a, 0] + alpha * target
@@ -257,6 +257,9 @@ def _run(
     """
     np.random.seed(seed)
     alpha_a, alpha_b = params[0], params[1]
+    T = np.empty((N_ACTIONS + 1, 2 * N_ACTIONS + 1))
+    basis = np.empty(N_ACTIONS, dtype=np.int64)
+    q = np.empty(N_ACTIONS)
     s = starts[np.random.randint(2)]
     for _ in range(steps):
         a = _act(pi_a[s], params[4])
@@ -265,10 +268,14 @@ def _run(
         s_next = next_state[s, a, b, order]
         r = reward_a[s, a, b, order]
         if kinds[0] != _FIXED:
-            counts[3] += _learn(kinds[0], Q_a, V_a, pi_a, s, a, b, r, s_next, alpha_a, params[6])
+            counts[3] += _learn(
+                kinds[0], Q_a, V_a, pi_a, s, a, b, r, s_next, alpha_a, params[6], T, basis, q
+            )
             alpha_a *= params[2]
         if kinds[1] != _FIXED:
-            counts[3] += _learn(kinds[1], Q_b, V_b, pi_b, s, b, a, -r, s_next, alpha_b, params[7])
+            counts[3] += _learn(
+                kinds[1], Q_b, V_b, pi_b, s, b, a, -r, s_next, alpha_b, params[7], T, basis, q
+            )
             alpha_b *= params[3]
         if s_next < 0:
             counts[0 if r > 0 else 1] += 1
