@@ -260,7 +260,7 @@ class IRLResult:
     reward (n_states,) = features @ theta; policy (H, n_states, n_actions) the soft-optimal
     time-indexed policy for it; visitation (n_states,) its expected visitation counts over the
     H + 1 steps; demo_visitation the demonstrations' empirical counts; mismatch_history the
-    max-norm feature-expectation mismatch per iteration.
+    max-norm of the gradient per iteration (the feature-expectation mismatch when l2 = 0).
     """
 
     reward: np.ndarray
@@ -284,6 +284,7 @@ def maxent_irl(
     lr: float = 0.1,
     tol: float = 1e-3,
     max_iters: int = 1000,
+    l2: float = 0.0,
     show_progress: bool = False,
 ) -> IRLResult:
     """Maximum causal entropy IRL (Ziebart 2010) with a linear reward R = features @ theta.
@@ -291,11 +292,14 @@ def maxent_irl(
     The dual objective f(theta) = E_{s_0}[V_0(s_0)] - theta . mu_demo is convex; its gradient is
     the model's expected feature counts minus the demonstrations' (mu = features^T D, D the
     visitation counts over H + 1 steps from `soft_backward_pass` + `expected_visitation`).
+    `l2` > 0 adds (l2 / 2) ||theta||^2 (a Gaussian prior): few or noisy demonstrations can have
+    visitation counts that no policy under P produces (slip leaks mass into states they never
+    visit), and then the unregularised optimum lies at infinity.
     `features`: (n_states, k), default one-hot (k = n_states). `horizon=None`: the longest
     demonstration's length minus one. `start_dist=None`: the demonstrations' first states.
     `optimizer`: "lbfgs" (scipy L-BFGS-B on f) or "adam" (learning rate `lr`). Stops when the
-    max-norm of the feature-expectation mismatch is <= `tol` (for one-hot features, the
-    visitation mismatch), or after `max_iters` iterations.
+    max-norm of the gradient (the feature-expectation mismatch plus l2 * theta; for one-hot
+    features and l2 = 0, the visitation mismatch) is <= `tol`, or after `max_iters` iterations.
     """
     P = check_transitions(P)
     n_actions, n_states, _ = P.shape
@@ -311,6 +315,8 @@ def maxent_irl(
         raise ValueError(f"start_dist must be a distribution of shape ({n_states},)")
     if optimizer not in ("lbfgs", "adam"):
         raise ValueError(f"optimizer must be 'lbfgs' or 'adam', got {optimizer!r}")
+    if l2 < 0:
+        raise ValueError(f"l2 must be >= 0, got {l2!r}")
     if tol <= 0 or max_iters < 1 or lr <= 0:
         raise ValueError(
             f"tol and lr must be > 0 and max_iters >= 1 (got {tol}, {lr}, {max_iters})"
@@ -327,9 +333,9 @@ def maxent_irl(
         V, policy, D = _soft_passes_compiled(
             Ps.indptr, Ps.indices, Ps.data, reward, start_dist, H, n_actions
         )
-        grad = F.T @ D - mu_demo
+        grad = F.T @ D - mu_demo + l2 * theta
         cache.update(theta=theta.copy(), policy=policy, D=D, mismatch=np.abs(grad).max())
-        return float(start_dist @ V[0] - theta @ mu_demo), grad
+        return float(start_dist @ V[0] - theta @ mu_demo + 0.5 * l2 * theta @ theta), grad
 
     bar = progress(total=max_iters, desc="MaxEnt IRL", disable=not show_progress)
 

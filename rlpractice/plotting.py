@@ -102,3 +102,113 @@ def save_figure(fig, path: str | Path, *, dpi: int = 120) -> Path:
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=dpi, bbox_inches="tight")
     return path
+
+
+# ----- grid worlds: states s = row * size + col, row 0 drawn at the top ------------------------
+
+# screen displacement (dx, dy) of each grid action (0 up, 1 down, 2 left, 3 right), y pointing up
+_ARROW_XY = np.array([(0.0, 1.0), (0.0, -1.0), (-1.0, 0.0), (1.0, 0.0)])
+
+
+def _grid_size(n_states: int) -> int:
+    size = int(round(np.sqrt(n_states)))
+    if size * size != n_states:
+        raise ValueError(f"a square grid needs a square number of states, got {n_states}")
+    return size
+
+
+def plot_grid_values(
+    values: np.ndarray,
+    *,
+    ax=None,
+    start: int | None = None,
+    goal: int | None = None,
+    title: str | None = None,
+    cmap: str = "viridis",
+    state_numbers: bool = True,
+    colorbar: bool = True,
+):
+    """Heatmap of a per-state quantity (a reward, a value) on the square grid it lives on.
+
+    `values` (n_states,) is laid out with state s = row * size + col in cell (row, col), row 0
+    at the top (as the environment numbers them). Each cell shows its state number; `start` is
+    outlined in white and `goal` marked with a star, where they really are. Returns the Axes.
+    """
+    import matplotlib.pyplot as plt
+
+    values = np.asarray(values, dtype=float)
+    if values.ndim != 1:
+        raise ValueError(f"values must be 1-D (n_states,), got shape {values.shape}")
+    size = _grid_size(len(values))
+    if ax is None:
+        _, ax = plt.subplots(figsize=(4.5, 4))
+    image = ax.imshow(values.reshape(size, size), origin="upper", cmap=cmap)
+    if colorbar:
+        ax.figure.colorbar(image, ax=ax, fraction=0.046, pad=0.04)
+    if state_numbers and size <= 12:
+        for s in range(len(values)):
+            row, col = divmod(s, size)
+            ax.text(col, row, str(s), ha="center", va="center", fontsize=7, color="white")
+    for s, name in ((start, "start"), (goal, "goal")):
+        if s is not None and not 0 <= s < len(values):
+            raise ValueError(f"{name} must lie in [0, {len(values)}), got {s}")
+    if start is not None:
+        row, col = divmod(start, size)
+        ax.add_patch(
+            plt.Rectangle(
+                (col - 0.5, row - 0.5), 1, 1, fill=False, ec="white", lw=2.5, label="start"
+            )
+        )
+    if goal is not None:
+        row, col = divmod(goal, size)
+        ax.plot(col, row, marker="*", ms=16, mec="black", mfc="gold", ls="none", label="goal")
+    ax.set_xticks(range(size))
+    ax.set_yticks(range(size))
+    ax.set_xlabel("column")
+    ax.set_ylabel("row")
+    if title:
+        ax.set_title(title)
+    return ax
+
+
+def plot_policy_arrows(
+    policy: np.ndarray, *, ax=None, color: str = "black", title: str | None = None
+):
+    """Arrows that point the way the agent moves, drawn over a grid (e.g. a `plot_grid_values`).
+
+    `policy` is deterministic (n_states,) of actions 0 up, 1 down, 2 left, 3 right (-1: no
+    arrow), or stochastic (n_states, 4), drawn as the expected move. Returns the Axes.
+    """
+    import matplotlib.pyplot as plt
+
+    policy = np.asarray(policy)
+    if policy.ndim == 1:
+        if policy.max() >= len(_ARROW_XY) or policy.min() < -1:
+            raise ValueError("policy actions must lie in 0..3 (or -1 for no arrow)")
+        moves = np.where((policy >= 0)[:, None], _ARROW_XY[np.maximum(policy, 0)], 0.0)
+    elif policy.ndim == 2 and policy.shape[1] == len(_ARROW_XY):
+        moves = policy.astype(float) @ _ARROW_XY
+    else:
+        raise ValueError(f"policy must be (n_states,) or (n_states, 4), got {policy.shape}")
+    size = _grid_size(len(policy))
+    if ax is None:
+        _, ax = plt.subplots(figsize=(4.5, 4))
+        ax.set_xlim(-0.5, size - 0.5)
+        ax.set_ylim(size - 0.5, -0.5)
+        ax.set_aspect("equal")
+    rows, cols = np.divmod(np.arange(len(policy)), size)
+    # the image's y axis points down (row 0 on top), so a screen-up move is a negative row step
+    ax.quiver(
+        cols,
+        rows,
+        moves[:, 0] * 0.4,
+        -moves[:, 1] * 0.4,
+        angles="xy",
+        scale_units="xy",
+        scale=1,
+        color=color,
+        width=0.006,
+    )
+    if title:
+        ax.set_title(title)
+    return ax

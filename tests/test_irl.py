@@ -1,0 +1,270 @@
+import itertools
+
+import numpy as np
+import pytest
+import scipy.sparse as sp
+from scipy.optimize import linprog
+
+from rlpractice import irl
+from rlpractice.gridworld import GridWorld, book_demos, shortest_path_policy
+
+
+def chain(n: int = 3) -> np.ndarray:
+    """n states in a row, actions 0 left and 1 right (deterministic), the last one absorbing."""
+    P = np.zeros((2, n, n))
+    for s in range(n):
+        P[0, s, max(s - 1, 0)] = 1
+        P[1, s, min(s + 1, n - 1)] = 1
+    P[:, n - 1] = 0
+    P[:, n - 1, n - 1] = 1
+    return P
+
+
+def test_value_iteration_closed_form_on_a_chain():
+    gamma = 0.9
+    P = chain(3)
+    V, policy = irl.value_iteration(P, np.array([0.0, 0.0, 1.0]), gamma)
+    # go right, then collect 1 forever: V(2) = 1/(1-g), V(1) = g/(1-g), V(0) = g^2/(1-g)
+    np.testing.assert_allclose(V, np.array([gamma**2, gamma, 1.0]) / (1 - gamma), rtol=1e-9)
+    assert policy[0] == 1 and policy[1] == 1
+    np.testing.assert_allclose(irl.policy_evaluation(P, policy, np.array([0, 0, 1.0]), gamma), V)
+
+
+def test_policy_evaluation_matches_linear_solve():
+    world = GridWorld(4, slip=0.3)
+    rng = np.random.default_rng(0)
+    pi = rng.dirichlet(np.ones(4), size=16)
+    R = rng.normal(size=16)
+    P_pi = np.einsum("sa,ast->st", pi, world.P)
+    exact = np.linalg.solve(np.eye(16) - 0.8 * P_pi, R)
+    np.testing.assert_allclose(irl.policy_evaluation(world.P, pi, R, 0.8), exact)
+
+
+def test_soft_value_iteration_fixed_point():
+    world = GridWorld(3, slip=0.2)
+    R = np.linspace(-1, 1, 9)
+    V, pi = irl.soft_value_iteration(world.P, R, 0.7)
+    Q = irl.q_values(world.P, R, V, 0.7)
+    np.testing.assert_allclose(V, np.log(np.exp(Q).sum(axis=1)), atol=1e-9)
+    np.testing.assert_allclose(pi, np.exp(Q - V[:, None]), atol=1e-9)
+    assert (V >= irl.value_iteration(world.P, R, 0.7)[0]).all()  # soft max >= max
+
+
+def brute_force_visitation(P, policy, start_dist):
+    """Enumerate every state and action sequence and add up the probability of each state."""
+    horizon, n_states, n_actions = policy.shape
+    d = np.zeros((horizon + 1, n_states))
+    for s0 in range(n_states):
+        for steps in itertools.product(range(n_actions), range(n_states), repeat=horizon):
+            prob, s = start_dist[s0], s0
+            visited = [s0]
+            for a, s_next in zip(steps[0::2], steps[1::2], strict=True):
+                t = len(visited) - 1
+                prob *= policy[t, s, a] * P[a, s, s_next]
+                s = s_next
+                visited.append(s)
+            for t, s in enumerate(visited):
+                d[t, s] += prob
+    return d
+
+
+def test_visitation_matches_brute_force_on_a_slippery_grid():
+    world = GridWorld(2, slip=0.3, goal=3, absorbing_goal=False)
+    rng = np.random.default_rng(1)
+    reward = rng.normal(size=4)
+    _, policy = irl.soft_backward_pass(world.P, reward, horizon=3)
+    start = np.array([0.5, 0.25, 0.25, 0.0])
+    d = irl.expected_visitation(world.P, policy, start)
+    np.testing.assert_allclose(d, brute_force_visitation(world.P, policy, start), atol=1e-12)
+    # the argmax-successor shortcut misplaces mass under slip; the exact pass does not
+    np.testing.assert_allclose(d.sum(axis=1), 1.0)
+
+
+def test_soft_value_gradient_is_the_visitation():
+    # d E[V_0(s_0)] / d R(s) = expected visits to s: the identity MaxEnt's gradient rests on
+    world = GridWorld(3, slip=0.3)
+    rng = np.random.default_rng(2)
+    R, start, H = rng.normal(size=9), rng.dirichlet(np.ones(9)), 4
+    V, policy = irl.soft_backward_pass(world.P, R, H)
+    D = irl.expected_visitation(world.P, policy, start).sum(axis=0)
+    eps = 1e-6
+    numeric = [
+        (start @ irl.soft_backward_pass(world.P, R + eps * e, H)[0][0] - start @ V[0]) / eps
+        for e in np.eye(9)
+    ]
+    np.testing.assert_allclose(numeric, D, atol=1e-4)
+
+
+def test_compiled_passes_agree_with_numpy():
+    world = GridWorld(5, slip=0.3)
+    rng = np.random.default_rng(3)
+    R, start = rng.normal(size=25), rng.dirichlet(np.ones(25))
+    Ps = irl._stacked(world.P)
+    V, policy, D = irl._soft_passes_compiled(Ps.indptr, Ps.indices, Ps.data, R, start, 7, 4)
+    V_ref, policy_ref = irl.soft_backward_pass(world.P, R, 7)
+    np.testing.assert_allclose(V, V_ref, atol=1e-12)
+    np.testing.assert_allclose(policy.transpose(0, 2, 1), policy_ref, atol=1e-12)
+    D_ref = irl.expected_visitation(world.P, policy_ref, start).sum(axis=0)
+    np.testing.assert_allclose(D, D_ref, atol=1e-12)
+
+
+@pytest.fixture(scope="module")
+def slippery_task():
+    world = GridWorld(5, slip=0.3)
+    start = np.full(25, 1 / 25)
+    R = 2.0 * world.goal_reward()
+    demos = irl.soft_expert_demos(world.P, R, 400, 10, start, rng=0)
+    return world, start, R, demos
+
+
+@pytest.mark.parametrize("optimizer", ["lbfgs", "adam"])
+def test_maxent_matches_visitation_and_recovers_the_goal(slippery_task, optimizer):
+    world, start, R, demos = slippery_task
+    result = irl.maxent_irl(
+        world.P, demos, start_dist=start, optimizer=optimizer, lr=0.2, tol=2e-3, max_iters=3000
+    )
+    assert result.converged
+    assert np.abs(result.visitation - result.demo_visitation).max() <= 2e-3
+    assert result.policy.shape == (10, 25, 4)
+    np.testing.assert_allclose(result.policy.sum(axis=2), 1.0)
+    assert result.reward.argmax() == world.goal
+    evd = irl.expected_value_difference(world.P, R, result.reward, gamma=0.9, start_dist=start)
+    assert evd.normalized < 0.05  # a zero reward scores 1
+
+
+def test_maxent_handles_absorbing_padding_and_rejects_bad_demos():
+    world = GridWorld(5)
+    result = irl.maxent_irl(world.P, book_demos(1))  # lengths 9, 8 and 7, all end in the goal
+    assert result.converged and result.reward.argmax() == world.goal
+    np.testing.assert_allclose(result.demo_visitation.sum(), 9)
+    with pytest.raises(ValueError, match="absorbing"):
+        irl.maxent_irl(world.P, [np.array([0, 1, 2]), np.array([0, 1])])
+    with pytest.raises(ValueError, match="horizon"):
+        irl.maxent_irl(world.P, [np.array([0, 1, 2])], horizon=1)
+    with pytest.raises(ValueError, match="features"):
+        irl.maxent_irl(world.P, [np.array([0, 1])], features=np.ones((3, 2)))
+    with pytest.raises(ValueError, match="start_dist"):
+        irl.maxent_irl(world.P, [np.array([0, 1])], start_dist=np.ones(25))
+    with pytest.raises(ValueError, match="optimizer"):
+        irl.maxent_irl(world.P, [np.array([0, 1])], optimizer="sgd")
+
+
+def test_evd_of_true_and_zero_rewards():
+    world = GridWorld(4, slip=0.3)
+    R = world.goal_reward()
+    exact = irl.expected_value_difference(world.P, R, R, gamma=0.9, start_dist=0)
+    assert exact.evd == pytest.approx(0.0, abs=1e-8)
+    assert exact.normalized == pytest.approx(0.0, abs=1e-8)
+    zero = irl.expected_value_difference(world.P, R, np.zeros(16), gamma=0.9, start_dist=0)
+    assert zero.normalized == pytest.approx(1.0)
+    with pytest.raises(ValueError, match="learned_reward"):
+        irl.expected_value_difference(world.P, R, np.zeros(3), gamma=0.9, start_dist=0)
+    with pytest.raises(ValueError, match="gamma"):
+        irl.expected_value_difference(world.P, R, R, gamma=1.0, start_dist=0)
+
+
+def ng_russell_world():
+    # Ng & Russell's 5 x 5 grid: 30% noise, absorbing goal in the upper-right corner
+    return GridWorld(5, slip=0.3, start=20, goal=4)
+
+
+def test_lp_irl_reproduces_ng_russell():
+    world = ng_russell_world()
+    _, expert = irl.value_iteration(world.P, world.goal_reward(), 0.2)
+    reward = irl.lp_irl(world.P, expert, gamma=0.2, l1=1.05)
+    assert reward[world.goal] > 0
+    assert abs(reward[world.goal]) / np.abs(reward).sum() > 0.6  # most L1 mass on the goal
+    assert irl.certifies_optimal(world.P, expert, reward, 0.2)
+    # and by planning: the expert's action is among the best ones everywhere (ties allowed)
+    assert (irl.greedy_policy(world.P, reward, 0.2)[np.arange(25), expert] > 0).all()
+    bumpy = irl.lp_irl(world.P, expert, gamma=0.2, l1=0.0)
+    assert irl.certifies_optimal(world.P, expert, bumpy, 0.2)
+    assert (np.abs(bumpy) > 0.1).sum() > 5  # without the penalty the reward is spread out
+
+
+def test_lp_irl_objective_matches_a_dense_reference():
+    world = GridWorld(3, slip=0.3)
+    gamma, l1 = 0.5, 0.3
+    _, expert = irl.value_iteration(world.P, world.goal_reward(), gamma)
+    reward = irl.lp_irl(world.P, expert, gamma=gamma, l1=l1)
+    # dense formulation over [R, t, u] with the explicit inverse
+    n = 9
+    P_pi = world.P[expert, np.arange(n)]
+    M = np.linalg.inv(np.eye(n) - gamma * P_pi)
+    rows, owners = [], []
+    for s in range(n):
+        for a in range(4):
+            if a != expert[s]:
+                rows.append((P_pi[s] - world.P[a, s]) @ M)
+                owners.append(s)
+    G = np.array(rows)
+    T = np.eye(n)[owners]
+    Z = np.zeros_like(G)
+    I, Zn = np.eye(n), np.zeros((n, n))
+    A_ub = np.block([[-G, Z, Z], [-G, T, Z], [I, Zn, -I], [-I, Zn, -I]])
+    c = np.concatenate([np.zeros(n), -np.ones(n), l1 * np.ones(n)])
+    bounds = [(-1, 1)] * n + [(None, None)] * n + [(0, 1)] * n
+    ref = linprog(c, A_ub=A_ub, b_ub=np.zeros(len(A_ub)), bounds=bounds, method="highs")
+
+    def objective(R):
+        margins = (G @ R).reshape(n, 3).min(axis=1)
+        return margins.sum() - l1 * np.abs(R).sum()
+
+    assert objective(reward) == pytest.approx(-ref.fun, abs=1e-7)
+    assert sp.issparse(irl._stacked(world.P))
+
+
+def test_theorem3_rejects_a_reward_that_does_not_explain_the_expert():
+    world = ng_russell_world()
+    _, expert = irl.value_iteration(world.P, world.goal_reward(), 0.9)
+    margins = irl.theorem3_margins(world.P, expert, world.goal_reward(), 0.9)
+    np.testing.assert_allclose(margins[np.arange(25), expert], 0.0, atol=1e-9)
+    assert np.nanmin(margins) >= -1e-9  # the true reward certifies its own optimal policy
+    wrong = np.zeros(25)
+    wrong[world.start] = 1.0
+    assert not irl.certifies_optimal(world.P, expert, wrong, 0.9)
+
+
+def test_policy_from_demos_and_partial_lp():
+    world = GridWorld(5)
+    policy = irl.policy_from_demos(world.P, book_demos(1))
+    assert policy[0] == 1 and policy[20] == 3 and policy[2] == 1  # down, right, down
+    assert policy[3] == -1 and policy[24] == -1  # never visited / never left
+    reward = irl.lp_irl(world.P, policy, gamma=0.9, l1=0.1)
+    assert irl.certifies_optimal(world.P, policy, reward, 0.9)
+    assert np.isnan(irl.theorem3_margins(world.P, policy, reward, 0.9)[3]).all()
+
+
+def test_lp_irl_rejects_bad_input():
+    world = GridWorld(3)
+    good = np.zeros(9, dtype=int)
+    with pytest.raises(ValueError, match="policy"):
+        irl.lp_irl(world.P, np.zeros(4, dtype=int), gamma=0.9, l1=0)
+    with pytest.raises(ValueError, match="policy"):
+        irl.lp_irl(world.P, np.full(9, 7), gamma=0.9, l1=0)
+    with pytest.raises(ValueError, match="l1"):
+        irl.lp_irl(world.P, good, gamma=0.9, l1=-1)
+    with pytest.raises(ValueError, match="r_max"):
+        irl.lp_irl(world.P, good, gamma=0.9, l1=0, r_max=0)
+    with pytest.raises(ValueError, match="gamma"):
+        irl.lp_irl(world.P, good, gamma=1.5, l1=0)
+    with pytest.raises(ValueError, match="P must"):
+        irl.value_iteration(np.zeros((4, 9, 9)), np.zeros(9), 0.9)
+    with pytest.raises(ValueError, match="reward"):
+        irl.value_iteration(world.P, np.zeros(8), 0.9)
+
+
+def test_sampled_lp_irl_finds_a_reward_whose_policy_matches_the_expert():
+    world = GridWorld(5, slip=0.1)
+    expert = shortest_path_policy(world)
+    from rlpractice.gridworld import sample_trajectories
+
+    demos = sample_trajectories(world.P, expert, world.start, 12, 50, rng=0)
+    result = irl.lp_irl_sampled(world.P, demos, gamma=0.9, n_rounds=8, n_rollouts=50, rng=0)
+    assert result.policies.shape == (9, 25) and len(result.objective) == 8
+    evd = irl.expected_value_difference(
+        world.P, world.goal_reward(), result.reward, gamma=0.9, start_dist=world.start
+    )
+    assert evd.normalized < 0.2
+    with pytest.raises(ValueError, match="n_rounds"):
+        irl.lp_irl_sampled(world.P, demos, gamma=0.9, n_rounds=0)

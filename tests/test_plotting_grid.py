@@ -1,0 +1,70 @@
+"""The grid figures keep the environment's layout: s = row * size + col, row 0 at the top."""
+
+import matplotlib
+
+matplotlib.use("Agg")
+
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+import pytest  # noqa: E402
+
+from rlpractice.plotting import plot_grid_values, plot_policy_arrows  # noqa: E402
+
+
+def screen_xy(ax, x, y):
+    ax.figure.canvas.draw()
+    return ax.transData.transform(np.column_stack([x, y]))
+
+
+def test_heatmap_cells_numbers_start_and_goal():
+    size = 4
+    values = np.arange(16.0)
+    ax = plot_grid_values(values, start=1, goal=14)
+    image = ax.images[0].get_array()
+    assert image[0, 3] == 3 and image[2, 1] == 9  # cell (row, col) holds state row * 4 + col
+    labels = {t.get_text(): t.get_position() for t in ax.texts}
+    assert labels["6"] == (2, 1)  # state 6: column 2, row 1
+    goal = [line for line in ax.lines if line.get_label() == "goal"][0]
+    assert (goal.get_xdata()[0], goal.get_ydata()[0]) == (2, 3)  # state 14: row 3, column 2
+    start = [p for p in ax.patches if p.get_label() == "start"][0]
+    assert start.get_xy() == (0.5, -0.5)  # state 1: row 0, column 1
+    # row 0 is drawn at the top of the screen, column 0 at the left
+    top_left, bottom_right = screen_xy(ax, [0, size - 1], [0, size - 1])
+    assert top_left[1] > bottom_right[1] and top_left[0] < bottom_right[0]
+    plt.close("all")
+
+
+@pytest.mark.parametrize("action,direction", [(0, (0, 1)), (1, (0, -1)), (2, (-1, 0)), (3, (1, 0))])
+def test_arrows_point_the_way_the_agent_moves(action, direction):
+    for ax in (plot_grid_values(np.zeros(9)), None):
+        ax = plot_policy_arrows(np.full(9, action), ax=ax)
+        quiver = ax.collections[-1]
+        tails = quiver.get_offsets()
+        heads = tails + np.column_stack([quiver.U, quiver.V])
+        screen = screen_xy(ax, heads[:, 0], heads[:, 1]) - screen_xy(ax, tails[:, 0], tails[:, 1])
+        assert (np.sign(np.round(screen, 6)) == direction).all()
+        # arrows sit on their own cells: state 5 is row 1, column 2
+        np.testing.assert_allclose(tails[5], (2, 1))
+    plt.close("all")
+
+
+def test_stochastic_policy_draws_the_expected_move():
+    pi = np.tile([0.0, 0.0, 0.25, 0.75], (4, 1))  # mostly right: mean move half a cell right
+    quiver = plot_policy_arrows(pi).collections[-1]
+    np.testing.assert_allclose(quiver.U, 0.2)  # 0.5 cell scaled by the arrow length 0.4
+    np.testing.assert_allclose(quiver.V, 0.0, atol=1e-12)
+    plt.close("all")
+
+
+def test_bad_grid_input():
+    with pytest.raises(ValueError, match="square"):
+        plot_grid_values(np.zeros(5))
+    with pytest.raises(ValueError, match="values"):
+        plot_grid_values(np.zeros((3, 3)))
+    with pytest.raises(ValueError, match="goal"):
+        plot_grid_values(np.zeros(4), goal=4)
+    with pytest.raises(ValueError, match="policy"):
+        plot_policy_arrows(np.full(4, 5))
+    with pytest.raises(ValueError, match="policy"):
+        plot_policy_arrows(np.zeros((4, 3)))
+    plt.close("all")
