@@ -177,6 +177,7 @@ def train_reward_model(
     batch_size: int = 32,
     learning_rate: float = 1e-3,
     output_dir: str | Path | None = None,
+    show_progress: bool = True,
 ) -> RewardModelResult:
     """Train r(x) on preference pairs with TRL's `RewardTrainer` (Bradley-Terry loss).
 
@@ -185,8 +186,10 @@ def train_reward_model(
     known sentiment (tiny) or IMDB labels (full). Returns the model and its held-out accuracy.
     """
     import datasets
-    from transformers import AutoModelForSequenceClassification, TrainerCallback
+    from transformers import AutoModelForSequenceClassification, PrinterCallback, TrainerCallback
     from trl import RewardConfig, RewardTrainer
+
+    from rlpractice.nb import progress
 
     for name, value in {"steps": steps, "n_pairs": n_pairs, "batch_size": batch_size}.items():
         if not isinstance(value, int) or value <= 0:
@@ -200,10 +203,14 @@ def train_reward_model(
     model.config.pad_token_id = profile.tokenizer.pad_token_id
     history: list[dict] = []
 
+    bar = progress(total=steps, desc="reward model", disable=not show_progress)
+
     class _Record(TrainerCallback):
         def on_log(self, args, state, control, logs=None, **kwargs):
             if logs and "loss" in logs:
                 history.append({"step": state.global_step, "loss": float(logs["loss"])})
+                bar.update(state.global_step - bar.n)
+                bar.set_postfix(loss=f"{float(logs['loss']):.3f}")
 
     with tempfile.TemporaryDirectory() as tmp:
         config = RewardConfig(
@@ -229,7 +236,9 @@ def train_reward_model(
             processing_class=profile.tokenizer,
             callbacks=[_Record()],
         )
+        trainer.remove_callback(PrinterCallback)  # it prints every log dict; the bar is enough
         trainer.train()
+        bar.close()
     model = trainer.model.eval()
     reward = ClassifierReward(model, profile.tokenizer, label=0)
     reward.__name__ = "reward_model"

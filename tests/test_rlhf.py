@@ -1,0 +1,441 @@
+"""Chapter 4 (RLHF) on the offline tiny profile: models, rewards, judging, TRL fine-tuning.
+
+One session-scoped profile, built on first use into the default cache (`~/.cache/rlpractice`
+or `$RLPRACTICE_CACHE`), where the notebook finds it again. Runs use a few optimizer steps on
+small batches; the learning claims (judge share rises clearly) are checked in `test_cli_run`,
+which runs the chapter's experiment at the tiny budget.
+"""
+
+import dataclasses
+import json
+import urllib.error
+import urllib.request
+
+import numpy as np
+import pytest
+
+torch = pytest.importorskip("torch")
+pytest.importorskip("trl")
+
+import datasets  # noqa: E402
+from transformers import TrainerCallback  # noqa: E402
+
+from rlpractice.cli import run_chapter  # noqa: E402
+from rlpractice.rlhf import (  # noqa: E402
+    ClassifierReward,
+    compare,
+    evaluate,
+    finetune,
+    generate,
+    load_profile,
+    sequence_kl,
+    train_reward_model,
+)
+from rlpractice.rlhf import profiles as profiles_mod  # noqa: E402
+from rlpractice.rlhf.judge import response_logprobs  # noqa: E402
+
+# Few steps on small batches: these tests check mechanics, not learning.
+QUICK = {"batch_size": 8, "num_generations": 4, "show_progress": False}
+
+
+@pytest.fixture(scope="session")
+def profile():
+    return load_profile("tiny")
+
+
+def _weights(model):
+    return torch.cat([p.detach().flatten() for p in model.parameters()])
+
+
+# ------------------------------------------------------------------------------ the tiny build
+
+
+def test_tiny_profile_is_a_small_gpt2_with_cached_weights(profile):
+    assert profile.name == "tiny"
+    assert 2e5 < profile.policy.num_parameters() < 1e6
+    assert profile.policy.config.n_layer == 2 and profile.policy.config.n_embd == 128
+    profile_path = profiles_mod.tiny_path()
+    assert (profile_path / "meta.json").exists()
+    # Loaded from the cache folder, so TRL can rebuild the reference from `name_or_path`.
+    assert profile.policy.config.name_or_path == str(profile_path / "policy")
+    assert set(profile.prompts.column_names) == {"prompt"} and len(profile.prompts) > 500
+    assert torch.equal(_weights(profile.policy), _weights(profile.reference))
+    assert not any(p.requires_grad for p in profile.reference.parameters())
+
+
+def test_tokenizer_round_trips_text_and_prompts_are_review_openings(profile):
+    text = "I watched this movie last night. The plot was wonderful."
+    ids = profile.tokenizer(text)["input_ids"]
+    assert profile.tokenizer.decode(ids) == text
+    lengths = [len(profile.tokenizer(p)["input_ids"]) for p in profile.prompts["prompt"][:200]]
+    assert 2 <= min(lengths) and max(lengths) <= 9  # 2-8 tokens, re-tokenizing may add one
+
+
+def test_base_model_writes_reviews_of_mixed_sentiment(profile):
+    base = evaluate(profile, profile.policy, n=64, seed=0)
+    assert 0.25 < base["judge_positive"] < 0.75
+    assert base["length_mean"] > 8
+    assert base["kl"] == pytest.approx(0.0, abs=1e-6)  # the policy *is* the reference
+
+
+def test_build_is_deterministic_for_a_seed(monkeypatch):
+    monkeypatch.setitem(profiles_mod.TINY, "lm_steps", 3)
+    reviews = profiles_mod.corpus_mod.make_corpus(300, 0)
+    tok_a = profiles_mod.train_tokenizer([r.text for r in reviews], 400)
+    tok_b = profiles_mod.train_tokenizer([r.text for r in reviews], 400)
+    assert tok_a.get_vocab() == tok_b.get_vocab()
+    a = profiles_mod.pretrain_lm(reviews, tok_a, seed=1)
+    b = profiles_mod.pretrain_lm(reviews, tok_b, seed=1)
+    c = profiles_mod.pretrain_lm(reviews, tok_b, seed=2)
+    assert torch.equal(_weights(a), _weights(b))
+    assert not torch.equal(_weights(a), _weights(c))
+
+
+def test_interrupted_build_leaves_no_folder(tmp_path, monkeypatch):
+    def crash(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    monkeypatch.setitem(profiles_mod.TINY, "n_reviews", 200)
+    monkeypatch.setattr(profiles_mod, "pretrain_lm", crash)
+    target = tmp_path / "tiny"
+    with pytest.raises(KeyboardInterrupt):
+        profiles_mod.build_tiny(target, seed=0)
+    assert list(tmp_path.iterdir()) == []  # neither the target nor a temporary folder
+
+
+def test_half_written_cache_is_rebuilt(tmp_path, monkeypatch):
+    path = profiles_mod.tiny_path(tmp_path)
+    (path / "policy").mkdir(parents=True)  # weights may exist, the final marker does not
+    calls = []
+
+    def fake_build(p, seed):
+        calls.append(p)
+        raise RuntimeError("stop after the decision")
+
+    monkeypatch.setattr(profiles_mod, "build_tiny", fake_build)
+    with pytest.raises(RuntimeError, match="stop after"):
+        load_profile("tiny", cache_dir=tmp_path)
+    assert calls == [path] and not path.exists()
+
+
+def test_cache_dir_comes_from_argument_then_environment(tmp_path, monkeypatch):
+    monkeypatch.setenv("RLPRACTICE_CACHE", str(tmp_path / "env"))
+    assert profiles_mod.cache_root() == tmp_path / "env"
+    assert profiles_mod.cache_root(tmp_path / "arg") == tmp_path / "arg"
+
+
+# ---------------------------------------------------------------------- profiles and the hub
+
+
+def test_offline_flag_answers_at_once_without_a_request(monkeypatch):
+    calls = []
+    monkeypatch.setattr(urllib.request, "urlopen", lambda *a, **k: calls.append(a))
+    monkeypatch.setenv("HF_HUB_OFFLINE", "1")
+    assert profiles_mod.hub_reachable() is False
+    assert calls == []
+
+
+def test_unreachable_or_hanging_hub_means_not_reachable(monkeypatch):
+    import threading
+
+    monkeypatch.delenv("HF_HUB_OFFLINE", raising=False)
+    monkeypatch.delenv("TRANSFORMERS_OFFLINE", raising=False)
+    release = threading.Event()
+
+    def hang(*args, **kwargs):
+        release.wait(30)  # a DNS lookup that never returns
+        raise urllib.error.URLError("late")
+
+    monkeypatch.setattr(urllib.request, "urlopen", hang)
+    assert profiles_mod.hub_reachable(timeout=0.1) is False
+    release.set()
+
+    def refuse(*args, **kwargs):
+        raise urllib.error.URLError("no route to host")
+
+    monkeypatch.setattr(urllib.request, "urlopen", refuse)
+    assert profiles_mod.hub_reachable(timeout=0.1) is False
+
+    class Answer:
+        status = 200
+
+        def __enter__(self):
+            return self
+
+        def __exit__(self, *exc):
+            return False
+
+    monkeypatch.setattr(urllib.request, "urlopen", lambda *a, **k: Answer())
+    assert profiles_mod.hub_reachable(timeout=0.1) is True
+
+
+def test_profile_choice_argument_environment_and_detection(monkeypatch, capsys):
+    monkeypatch.delenv("RLPRACTICE_RLHF_PROFILE", raising=False)
+    monkeypatch.setattr(profiles_mod, "hub_reachable", lambda: False)
+    assert profiles_mod.resolve_profile("auto") == "tiny"
+    assert "not reachable" in capsys.readouterr().out
+    monkeypatch.setattr(profiles_mod, "hub_reachable", lambda: True)
+    assert profiles_mod.resolve_profile("auto") == "full"
+    assert profiles_mod.resolve_profile("tiny") == "tiny"
+    monkeypatch.setenv("RLPRACTICE_RLHF_PROFILE", "tiny")
+    assert profiles_mod.resolve_profile("auto") == "tiny"
+    assert profiles_mod.resolve_profile("full") == "full"  # an explicit argument wins
+    monkeypatch.setenv("RLPRACTICE_RLHF_PROFILE", "huge")
+    with pytest.raises(ValueError, match="RLPRACTICE_RLHF_PROFILE"):
+        profiles_mod.resolve_profile("auto")
+    with pytest.raises(ValueError, match="name must be one of"):
+        load_profile("medium")
+
+
+def test_full_profile_code_path_with_the_hub_mocked(profile, monkeypatch):
+    """`full` loads the book's ids; here each hub call returns the tiny objects instead."""
+    from transformers import (
+        AutoModelForCausalLM,
+        AutoModelForSequenceClassification,
+        AutoTokenizer,
+    )
+
+    tiny = profiles_mod.tiny_path()
+    local = {
+        "lvwerra/gpt2-imdb": tiny / "policy",
+        "lvwerra/distilbert-imdb": tiny / "classifier",
+    }
+    requested = []
+
+    def redirect(cls):
+        original = cls.from_pretrained.__func__
+
+        def from_pretrained(klass, name, *args, **kwargs):
+            requested.append(str(name))
+            return original(klass, local.get(str(name), name), *args, **kwargs)
+
+        monkeypatch.setattr(cls, "from_pretrained", classmethod(from_pretrained))
+
+    for cls in (AutoTokenizer, AutoModelForCausalLM, AutoModelForSequenceClassification):
+        redirect(cls)
+    reviews = profile.corpus[:600]
+    imdb = datasets.Dataset.from_dict(
+        {
+            "text": [r.text.replace(". ", ".<br /> ", 1) for r in reviews],
+            "label": [int(r.label == "positive") for r in reviews],
+        }
+    )
+    loaded = []
+    monkeypatch.setattr(
+        datasets, "load_dataset", lambda name, split: loaded.append((name, split)) or imdb
+    )
+
+    full = load_profile("full")
+    assert full.name == "full" and full.path == "lvwerra/gpt2-imdb"
+    assert {"lvwerra/gpt2-imdb", "lvwerra/distilbert-imdb"} <= set(requested)
+    assert ("stanfordnlp/imdb", "train") in loaded
+    assert all("<br />" not in p for p in full.prompts["prompt"])
+    assert full.reward.index == full.classifier.config.label2id["POSITIVE"]
+    pairs = full.pairs(5, 0, "train")
+    assert len(pairs) == 5 and all(set(p) == {"chosen", "rejected"} for p in pairs)
+    result = finetune(full, algorithm="grpo", steps=1, seed=0, **QUICK)
+    assert len(result.history) == 1
+    assert set(evaluate(full, result.model, n=4, seed=0)) == {
+        "reward_mean",
+        "judge_positive",
+        "kl",
+        "length_mean",
+    }
+    rm = train_reward_model(full, steps=2, n_pairs=16, n_test_pairs=8, batch_size=8)
+    assert 0.0 <= rm.accuracy <= 1.0
+
+
+# ------------------------------------------------------------------------------------ rewards
+
+
+def test_classifier_reward_uses_the_positive_logit(profile):
+    """Regression test for the sign: index 0 (what TRL reads from a model) is NEGATIVE."""
+    reviews = [r for r in profile.corpus[-3000:] if r.label in ("positive", "negative")][:400]
+    is_positive = np.array([r.label == "positive" for r in reviews])
+    texts = [r.text for r in reviews]
+    positive = profile.reward.score(texts)
+    assert profile.reward.index == profile.classifier.config.label2id["POSITIVE"] == 1
+    assert ((positive > 0) == is_positive).mean() > 0.9  # the classifier works
+    negative_logit = ClassifierReward(profile.classifier, profile.classifier_tokenizer, label=0)
+    assert np.corrcoef(negative_logit.score(texts), is_positive)[0, 1] < -0.5
+    # As a TRL reward function: prompt + completion, extra keyword arguments ignored.
+    good, bad = profile.reward(
+        ["The plot was", "The plot was"], [" wonderful.", " awful."], completion_ids=[[1], [2]]
+    )
+    assert good > bad
+
+
+def test_classifier_reward_rejects_unknown_labels(profile):
+    with pytest.raises(ValueError, match="label"):
+        ClassifierReward(profile.classifier, profile.classifier_tokenizer, label="SARCASTIC")
+    with pytest.raises(ValueError, match="label index"):
+        ClassifierReward(profile.classifier, profile.classifier_tokenizer, label=2)
+
+
+def test_reward_model_from_preferences_ranks_held_out_pairs(profile):
+    rm = train_reward_model(profile, steps=15, seed=0, n_pairs=500, show_progress=False)
+    assert rm.accuracy > 0.8  # chance is 0.5
+    assert rm.history[-1]["loss"] < rm.history[0]["loss"]
+    good, bad = rm.reward.score(
+        ["I saw this film. The acting was superb.", "I saw this film. The acting was awful."]
+    )
+    assert good > bad
+    with pytest.raises(ValueError, match="steps"):
+        train_reward_model(profile, steps=0)
+
+
+# ----------------------------------------------------------------------------------- judging
+
+
+def test_log_probs_with_left_padding_need_position_ids(profile):
+    prompts = ["I", "I watched this movie last night with my"]  # very different lengths
+    samples = generate(profile.policy, profile.tokenizer, prompts, max_new_tokens=6, seed=0)
+    batched = response_logprobs(profile.policy, samples)
+    for i, prompt in enumerate(prompts):
+        row = samples.ids[i][samples.attention_mask[i].bool()].unsqueeze(0)  # unpadded
+        n_prompt = len(profile.tokenizer(prompt)["input_ids"])
+        with torch.no_grad():
+            logp = torch.log_softmax(profile.policy(row).logits[0, :-1], -1)
+        alone = logp.gather(-1, row[0, 1:, None])[n_prompt - 1 :, 0]
+        mask = samples.attention_mask[i, samples.prompt_len :].bool()
+        assert torch.allclose(batched[i][mask], alone, atol=1e-4)
+    # The pitfall itself: a plain forward of the padded batch reads the short prompt wrongly.
+    with torch.no_grad():
+        naive = profile.policy(input_ids=samples.ids, attention_mask=samples.attention_mask)
+    logp = torch.log_softmax(naive.logits[:, samples.prompt_len - 1 : -1], -1)
+    naive_token = logp.gather(-1, samples.ids[:, samples.prompt_len :, None])[..., 0]
+    mask = samples.attention_mask[0, samples.prompt_len :].bool()
+    assert not torch.allclose(naive_token[0][mask], batched[0][mask], atol=1e-3)
+
+
+def test_kl_is_zero_against_itself_and_positive_after_training(profile):
+    prompts = profile.test_prompts["prompt"][:32]
+    samples = generate(profile.policy, profile.tokenizer, prompts, max_new_tokens=10, seed=1)
+    assert np.allclose(sequence_kl(profile.policy, profile.reference, samples), 0.0, atol=1e-5)
+    tuned = finetune(profile, algorithm="grpo", steps=3, seed=0, learning_rate=1e-3, **QUICK)
+    samples = generate(tuned.model, profile.tokenizer, prompts, max_new_tokens=10, seed=1)
+    assert sequence_kl(tuned.model, profile.reference, samples).mean() > 0.0
+
+
+def test_compare_table_has_the_books_columns(profile):
+    table = compare(profile, profile.policy, profile.policy, n=3, seed=0)
+    assert list(table.columns) == [
+        "prompt",
+        "response (before)",
+        "response (after)",
+        "reward (before)",
+        "reward (after)",
+        "judge (before)",
+        "judge (after)",
+    ]
+    assert len(table) == 3
+    # Same model, same seed: the same samples before and after.
+    assert (table["response (before)"] == table["response (after)"]).all()
+
+
+# ------------------------------------------------------------------------------- fine-tuning
+
+
+def test_runs_repeat_for_a_seed_and_differ_across_seeds(profile):
+    a = finetune(profile, algorithm="rloo", steps=2, seed=7, **QUICK)
+    b = finetune(profile, algorithm="rloo", steps=2, seed=7, **QUICK)
+    c = finetune(profile, algorithm="rloo", steps=2, seed=8, **QUICK)
+    assert a.history == b.history
+    assert torch.equal(_weights(a.model), _weights(b.model))
+    assert a.history != c.history
+    # The profile's policy is copied, never trained in place.
+    assert torch.equal(_weights(profile.policy), _weights(profile.reference))
+
+
+def test_lora_trains_few_parameters_and_merges_into_a_plain_model(profile):
+    result = finetune(profile, algorithm="grpo", steps=2, seed=0, lora=True, **QUICK)
+    assert 0 < result.trainable_parameters < 0.05 * result.total_parameters
+    assert type(result.model) is type(profile.policy)  # adapter merged, no PEFT wrapper
+    assert not torch.equal(_weights(result.model), _weights(profile.policy))
+    full = finetune(profile, algorithm="grpo", steps=1, seed=0, **QUICK)
+    assert full.trainable_parameters == profile.policy.num_parameters()
+
+
+def test_length_control_penalises_short_responses(profile):
+    from rlpractice.rlhf import ShortResponsePenalty
+
+    penalty = ShortResponsePenalty(min_tokens=5, coef=0.5)
+    assert penalty([""] * 3, ["a", "b", "c"], completion_ids=[[1], [1] * 5, [1] * 9]) == [
+        -2.0,
+        0.0,
+        0.0,
+    ]
+    result = finetune(profile, algorithm="rloo", steps=1, seed=0, min_length=12, **QUICK)
+    assert len(result.history) == 1
+
+
+class StopAt(TrainerCallback):
+    """Simulates an interruption: training stops after `step` (its checkpoint is written)."""
+
+    def __init__(self, step):
+        self.step = step
+
+    def on_step_end(self, args, state, control, **kwargs):
+        if state.global_step >= self.step:
+            control.should_training_stop = True
+
+
+def test_interrupted_run_resumes_from_its_checkpoint(profile, tmp_path):
+    kwargs = {"algorithm": "grpo", "steps": 4, "seed": 3, **QUICK}
+    straight = finetune(profile, **kwargs)
+    first = finetune(profile, **kwargs, output_dir=tmp_path, save_steps=2, callbacks=[StopAt(2)])
+    assert [h["step"] for h in first.history] == [1, 2]
+    assert (tmp_path / "checkpoint-2").is_dir()
+    resumed = finetune(
+        profile, **kwargs, output_dir=tmp_path, save_steps=2, resume_from_checkpoint=True
+    )
+    assert [h["step"] for h in resumed.history] == [3, 4]
+    # Same data order, same sampling RNG, same optimizer state: the same run as without a break.
+    assert resumed.history == straight.history[2:]
+    assert torch.allclose(_weights(resumed.model), _weights(straight.model), atol=1e-6)
+
+
+def test_bad_inputs_raise_value_errors_naming_the_argument(profile):
+    with pytest.raises(ValueError, match="algorithm"):
+        finetune(profile, algorithm="ppo", steps=1)
+    with pytest.raises(ValueError, match="steps"):
+        finetune(profile, steps=0)
+    with pytest.raises(ValueError, match="steps"):
+        finetune(profile, steps=2.5)
+    with pytest.raises(ValueError, match="num_generations"):
+        finetune(profile, steps=1, batch_size=10, num_generations=4)
+    with pytest.raises(ValueError, match="num_generations"):
+        finetune(profile, steps=1, num_generations=1)
+    with pytest.raises(ValueError, match="beta"):
+        finetune(profile, steps=1, beta=-0.1)
+    with pytest.raises(ValueError, match="resume_from_checkpoint"):
+        finetune(profile, steps=1, resume_from_checkpoint=True)
+    long = dataclasses.replace(
+        profile, prompts=datasets.Dataset.from_dict({"prompt": ["I watched this film " * 20]})
+    )
+    with pytest.raises(ValueError, match="prompts"):
+        finetune(long, steps=1)
+    with pytest.raises(ValueError, match="prompts"):
+        generate(profile.policy, profile.tokenizer, ["word " * 80], max_new_tokens=5, seed=0)
+    with pytest.raises(ValueError, match="n must be"):
+        evaluate(profile, profile.policy, n=0, seed=0)
+
+
+# ------------------------------------------------------------------------------------ the CLI
+
+
+def test_cli_run_writes_metrics_and_figures_and_learning_shows(profile, tmp_path):
+    metrics = run_chapter("rlhf", budget="tiny", seed=0, out=tmp_path)
+    saved = json.loads((tmp_path / "metrics.json").read_text())
+    assert saved["profile"] == "tiny"
+    assert {"reward_model.png", "training_curves.png"} <= set(saved["figures"])
+    assert (tmp_path / "before_after.csv").exists()
+    assert metrics["reward_model_accuracy"] > 0.8
+    base = metrics["base"]
+    for algorithm in ("rloo", "grpo"):
+        after = metrics[algorithm]
+        assert set(after) >= {"reward_mean", "judge_positive", "kl", "length_mean"}
+        # A clear margin even at the tiny budget; a broken sign or update would fall or stay.
+        assert after["judge_positive"] > base["judge_positive"] + 0.1
+        assert after["reward_mean"] > base["reward_mean"] + 0.5
+        assert after["length_mean"] > 0.5 * base["length_mean"]
