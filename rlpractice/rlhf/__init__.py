@@ -35,6 +35,7 @@ _NAMES = {
     "compare": "judge",
     "generate": "judge",
     "sequence_kl": "judge",
+    "response_logprobs": "judge",
     "vader_scores": "judge",
 }
 
