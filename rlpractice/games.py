@@ -62,6 +62,17 @@ def _bounds(M, pi, q):
 
 
 @njit(cache=True)
+def _certify(M, pi, q):
+    """(certified, lower, gap): does the pair (pi, q) solve M within the tolerance?"""
+    scale = 1.0
+    for i in range(M.shape[0]):
+        for j in range(M.shape[1]):
+            scale = max(scale, abs(M[i, j]))
+    lower, upper = _bounds(M, pi, q)
+    return upper - lower <= GAP_TOL * scale, lower, upper - lower
+
+
+@njit(cache=True)
 def _normalise(x):
     """x clipped at 0 and scaled to sum 1, in place (uniform if nothing is left)."""
     total = 0.0
@@ -232,16 +243,15 @@ def _solve_into(M, T, basis, pi, q):
     """Certified solution of the game M (m, n) written into pi (m,) and q (n,), with workspace
     T (m + 1, n + m + 1) and basis (m,). Returns (value, gap, method): method 0 simplex,
     1 kernel enumeration; the value is `min_j (pi^T M)_j`, the one `pi` guarantees."""
-    scale = max(1.0, np.abs(M).max())
     ok = _simplex(M, T, basis, pi, q)
-    lower, upper = _bounds(M, pi, q)
-    if ok and upper - lower <= GAP_TOL * scale:
-        return lower, upper - lower, 0
+    certified, lower, gap = _certify(M, pi, q)
+    if ok and certified:
+        return lower, gap, 0
     pi_k, q_k, _ = _kernels(M)
     pi[:] = pi_k
     q[:] = q_k
-    lower, upper = _bounds(M, pi, q)
-    return lower, upper - lower, 1
+    _, lower, gap = _certify(M, pi, q)
+    return lower, gap, 1
 
 
 @njit(cache=True)

@@ -35,7 +35,7 @@ import numpy as np
 from numba import njit
 
 from rlpractice import soccer
-from rlpractice.games import _solve, _solve_into
+from rlpractice.games import _certify, _solve, _solve_into
 from rlpractice.repro import make_rng
 
 N_STATES, N_ACTIONS = soccer.N_STATES, soccer.N_ACTIONS
@@ -115,8 +115,10 @@ class HandBuiltPlayer(Player):
     column outside the goal rows, step toward them; otherwise step toward the goal unless the
     opponent stands right in front, in which case sidestep toward the goal rows (row 1 goes S,
     row 2 goes N, rows 0/3 go toward the middle). Without the ball: block, i.e. walk to the
-    square just in front of the carrier (on the carrier's way to its goal), columns first, and
-    stand once there.
+    square just in front of the carrier (on its way to its goal; at the goal column, the
+    goal-mouth square it must enter, or the carrier itself when it stands in the mouth),
+    columns first, and stand once there.
+    Walking into the carrier is a harmless bump, since only the carrier can lose the ball.
     """
 
     def __init__(self, side: str = "A"):
@@ -221,13 +223,20 @@ def _act(p, explore):
 
 
 @njit(cache=True)
-def _learn(kind, Q, V, pi, s, a, o, r, s_next, alpha, gamma, T, basis, q):
+def _learn(kind, Q, V, pi, q, s, a, o, r, s_next, alpha, gamma, T, basis):
     """One update of a learner of `kind`; returns 1 if the LP fell back to kernel enumeration.
-    T, basis, q: the solver's workspace."""
+
+    q (800, 5) keeps the opponent's minimax strategy of each state's last solved game: when the
+    old pair (pi(s), q(s)) still certifies the updated game (zero duality gap), it is still
+    optimal and the simplex is skipped. T, basis: the solver's workspace.
+    """
     target = r if s_next < 0 else r + gamma * V[s_next]  # no bootstrap past a goal
     if kind == _MINIMAX_Q:
         Q[s, a, o] = (1.0 - alpha) * Q[s, a, o] + alpha * target
-        v, _, method = _solve_into(Q[s], T, basis, pi[s], q)
+        still_optimal, v, _ = _certify(Q[s], pi[s], q[s])
+        method = 0
+        if not still_optimal:
+            v, _, method = _solve_into(Q[s], T, basis, pi[s], q[s])
         V[s] = v
         return method
     Q[s, a, 0] = (1.0 - alpha) * Q[s, a, 0] + alpha * target
@@ -259,7 +268,8 @@ def _run(
     alpha_a, alpha_b = params[0], params[1]
     T = np.empty((N_ACTIONS + 1, 2 * N_ACTIONS + 1))
     basis = np.empty(N_ACTIONS, dtype=np.int64)
-    q = np.empty(N_ACTIONS)
+    q_a = np.full((N_STATES, N_ACTIONS), 1.0 / N_ACTIONS)
+    q_b = np.full((N_STATES, N_ACTIONS), 1.0 / N_ACTIONS)
     s = starts[np.random.randint(2)]
     for _ in range(steps):
         a = _act(pi_a[s], params[4])
@@ -269,12 +279,12 @@ def _run(
         r = reward_a[s, a, b, order]
         if kinds[0] != _FIXED:
             counts[3] += _learn(
-                kinds[0], Q_a, V_a, pi_a, s, a, b, r, s_next, alpha_a, params[6], T, basis, q
+                kinds[0], Q_a, V_a, pi_a, q_a, s, a, b, r, s_next, alpha_a, params[6], T, basis
             )
             alpha_a *= params[2]
         if kinds[1] != _FIXED:
             counts[3] += _learn(
-                kinds[1], Q_b, V_b, pi_b, s, b, a, -r, s_next, alpha_b, params[7], T, basis, q
+                kinds[1], Q_b, V_b, pi_b, q_b, s, b, a, -r, s_next, alpha_b, params[7], T, basis
             )
             alpha_b *= params[3]
         if s_next < 0:

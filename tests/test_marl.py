@@ -45,7 +45,7 @@ def test_compiled_update_is_littmans_figure_1(kind):
     n_opp = 5 if kind == marl._MINIMAX_Q else 1
     Q, V, pi = np.ones((800, 5, n_opp)), np.ones(800), np.full((800, 5), 0.2)
     Q_ref, V_ref, pi_ref = Q.copy(), V.copy(), pi.copy()
-    T, basis, q = np.empty((6, 11)), np.empty(5, dtype=np.int64), np.empty(5)
+    T, basis, q = np.empty((6, 11)), np.empty(5, dtype=np.int64), np.full((800, 5), 0.2)
     states = [10, 11, 12]  # a few states, so that updates pile up on the same matrix games
     for step in range(300):
         s = int(rng.choice(states))
@@ -54,7 +54,7 @@ def test_compiled_update_is_littmans_figure_1(kind):
         r = float(rng.choice([-1.0, 1.0])) if goal else 0.0
         s_next = -1 if goal else int(rng.choice(states))
         alpha = 0.9**step
-        marl._learn(kind, Q, V, pi, s, a, o, r, s_next, alpha, 0.9, T, basis, q)
+        marl._learn(kind, Q, V, pi, q, s, a, o, r, s_next, alpha, 0.9, T, basis)
         _reference_update(kind, Q_ref, V_ref, pi_ref, s, a, o, r, s_next, alpha, 0.9)
         np.testing.assert_allclose(Q, Q_ref, atol=1e-7)
         np.testing.assert_allclose(V, V_ref, atol=1e-7)
