@@ -4,8 +4,9 @@ Command (from the repository root, with the project's venv active):
 
     OPENBLAS_NUM_THREADS=1 python benchmarks/bench_irl.py
 
-Options: `--sizes 5 10 20 32`, `--repeats 3` (medians over repeats for rlpractice and LP IRL;
-imitation runs `--imitation-repeats 1` times, as it takes minutes at 32 x 32), `--seed 0`.
+Options: `--sizes 5 10 20 32`, `--seeds 0 1 2` (demonstration sets; the table gives medians over
+them, and the per-seed rows are printed as they finish), `--repeats 3` (timing repeats for
+rlpractice and LP IRL, median; imitation runs once per seed, as it takes minutes at 32 x 32).
 
 Set-up for the peer (once): imitation pins gymnasium 0.29, which conflicts with this package's
 gymnasium 1.x, so it lives in its own virtual environment, with a CPU torch installed first:
@@ -118,8 +119,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--sizes", type=int, nargs="+", default=[5, 10, 20, 32])
     parser.add_argument("--repeats", type=int, default=3)
-    parser.add_argument("--imitation-repeats", type=int, default=1)
-    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
     args = parser.parse_args()
     have_imitation = IMITATION_PYTHON.exists()
     if not have_imitation:
@@ -129,75 +129,97 @@ def main() -> None:
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
         for N in args.sizes:
-            world = GridWorld(N, slip=0.3)
-            P, R, H = world.P, world.goal_reward(), 3 * N
-            start = np.full(world.n_states, 1.0 / world.n_states)
-            demos = irl.soft_expert_demos(P, R, 1000, H, start, args.seed)
-
-            def evd(reward, P=P, R=R, start=start):
-                return irl.expected_value_difference(
-                    P, R, reward, gamma=GAMMA_EVD, start_dist=start
-                ).normalized
-
-            ours_t = []
-            for _ in range(args.repeats):
-                t0 = time.perf_counter()
-                res = irl.maxent_irl(P, demos, start_dist=start, tol=TOL, max_iters=5000)
-                ours_t.append(time.perf_counter() - t0)
-            _, expert = irl.value_iteration(P, R, GAMMA_EVD)
-            lp_t = []
-            for _ in range(args.repeats):
-                t0 = time.perf_counter()
-                lp_reward = irl.lp_irl(P, expert, gamma=GAMMA_EVD, l1=1.05)
-                lp_t.append(time.perf_counter() - t0)
-            row = {
-                "N": N,
-                "ours_s": float(np.median(ours_t)),
-                "ours_iters": res.iterations,
-                "ours_mismatch": res.mismatch_history[-1],
-                "ours_evd": evd(res.reward),
-                "lp_s": float(np.median(lp_t)),
-                "lp_evd": evd(lp_reward),
-                "lp_certified": irl.certifies_optimal(P, expert, lp_reward, GAMMA_EVD),
-            }
-            if have_imitation:
-                task = {
-                    "P": P,
-                    "demo_visitation": res.demo_visitation,
-                    "start_dist": start,
-                    "horizon": H,
-                    "seed": args.seed,
-                }
-                results = [run_imitation(task, Path(tmp)) for _ in range(args.imitation_repeats)]
-                if all(r is not None for r in results):
-                    row["imit_s"] = float(np.median([r["seconds"] for r in results]))
-                    row["imit_mismatch"] = results[-1]["mismatch"]
-                    row["imit_evd"] = evd(np.array(results[-1]["reward"]))
-            rows.append(row)
-            print(json.dumps(row), flush=True)
+            for seed in args.seeds:
+                row = run_one(N, seed, args.repeats, Path(tmp) if have_imitation else None)
+                rows.append(row)
+                print(json.dumps(row), flush=True)
     print_table(rows)
 
 
+def run_one(N: int, seed: int, repeats: int, tmp: Path | None) -> dict:
+    """One grid size and demonstration set: both MaxEnt implementations and LP IRL."""
+    from rlpractice import irl
+    from rlpractice.gridworld import GridWorld
+
+    world = GridWorld(N, slip=0.3)
+    P, R, H = world.P, world.goal_reward(), 3 * N
+    start = np.full(world.n_states, 1.0 / world.n_states)
+    demos = irl.soft_expert_demos(P, R, 1000, H, start, seed)
+
+    def evd(reward):
+        return irl.expected_value_difference(P, R, reward, gamma=GAMMA_EVD, start_dist=start)
+
+    ours_t = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        res = irl.maxent_irl(P, demos, start_dist=start, tol=TOL, max_iters=5000)
+        ours_t.append(time.perf_counter() - t0)
+    _, expert = irl.value_iteration(P, R, GAMMA_EVD)
+    lp_t, lp_cpu = [], []
+    for _ in range(repeats):
+        t0, c0 = time.perf_counter(), time.process_time()
+        lp_reward = irl.lp_irl(P, expert, gamma=GAMMA_EVD, l1=1.05)
+        lp_t.append(time.perf_counter() - t0)
+        lp_cpu.append(time.process_time() - c0)
+    row = {
+        "N": N,
+        "seed": seed,
+        "ours_s": float(np.median(ours_t)),
+        "ours_iters": res.iterations,
+        "ours_mismatch": res.mismatch_history[-1],
+        "ours_evd": evd(res.reward).normalized,
+        "lp_s": float(np.median(lp_t)),
+        "lp_cpu_s": float(np.median(lp_cpu)),
+        "lp_evd": evd(lp_reward).normalized,
+        "lp_certified": irl.certifies_optimal(P, expert, lp_reward, GAMMA_EVD),
+    }
+    if tmp is not None:
+        task = {
+            "P": P,
+            "demo_visitation": res.demo_visitation,
+            "start_dist": start,
+            "horizon": H,
+            "seed": seed,
+        }
+        result = run_imitation(task, tmp)
+        if result is not None:
+            row["imit_s"] = result["seconds"]
+            row["imit_mismatch"] = result["mismatch"]
+            row["imit_evd"] = evd(np.array(result["reward"])).normalized
+    return row
+
+
 def print_table(rows: list[dict]) -> None:
+    """Per grid size: medians over the demonstration seeds (speed-up and dEVD per seed first)."""
     head = (
-        f"{'N':>3} {'ours s':>8} {'iters':>6} {'EVD':>7} | {'imitation s':>11} {'EVD':>7} "
-        f"{'mismatch':>9} | {'speed-up':>8} {'dEVD':>8} | {'LP s':>6} {'LP EVD':>7} {'cert':>5}"
+        f"{'N':>3} {'seeds':>5} {'ours s':>7} {'iters':>5} {'EVD':>6} | {'imitation s':>11} "
+        f"{'EVD':>6} | {'speed-up':>8} {'dEVD':>7} {'max dEVD':>8} | {'LP s':>6} {'LP cpu':>6} "
+        f"{'LP EVD':>6} {'cert':>4}"
     )
     print("\n" + head + "\n" + "-" * len(head))
-    for r in rows:
-        if "imit_s" in r:
-            peer = f"{r['imit_s']:11.2f} {r['imit_evd']:7.4f} {r['imit_mismatch']:9.2e}"
-            ratio = f"{r['imit_s'] / r['ours_s']:7.1f}x {r['ours_evd'] - r['imit_evd']:+8.4f}"
+    for N in sorted({r["N"] for r in rows}):
+        group = [r for r in rows if r["N"] == N]
+
+        def med(key, group=group):
+            return float(np.median([r[key] for r in group]))
+
+        line = f"{N:3d} {len(group):5d} {med('ours_s'):7.2f} {med('ours_iters'):5.0f} "
+        line += f"{med('ours_evd'):6.4f} | "
+        if all("imit_s" in r for r in group):
+            speedups = [r["imit_s"] / r["ours_s"] for r in group]
+            devd = [r["ours_evd"] - r["imit_evd"] for r in group]
+            line += f"{med('imit_s'):11.2f} {med('imit_evd'):6.4f} | "
+            line += f"{np.median(speedups):7.1f}x {np.median(devd):+7.4f} {max(devd):+8.4f} | "
         else:
-            peer, ratio = f"{'skipped':>11} {'':7} {'':9}", f"{'':8} {'':8}"
-        print(
-            f"{r['N']:3d} {r['ours_s']:8.2f} {r['ours_iters']:6d} {r['ours_evd']:7.4f} | {peer} | "
-            f"{ratio} | {r['lp_s']:6.2f} {r['lp_evd']:7.4f} {r['lp_certified']!s:>5}"
-        )
+            line += f"{'skipped':>11} {'':6} | {'':8} {'':7} {'':8} | "
+        certified = all(r["lp_certified"] for r in group)
+        line += f"{med('lp_s'):6.2f} {med('lp_cpu_s'):6.2f} {med('lp_evd'):6.4f} {certified!s:>4}"
+        print(line)
     print(
-        "\nspeed-up = imitation time / ours (same run, same P and visitation);"
-        " dEVD = our normalised EVD - imitation's (gamma 0.99);"
-        " LP = Ng & Russell section 3, l1 1.05"
+        "\nmedians over seeds; speed-up = imitation's time / ours (same demonstrations, P and"
+        " visitation);\ndEVD = our normalised EVD - imitation's (gamma 0.99), median and worst"
+        " seed; LP = Ng & Russell\nsection 3 (l1 1.05), wall and CPU seconds, certified = Theorem 3"
+        " holds in every seed"
     )
 
 

@@ -573,17 +573,18 @@ def lp_irl(
     eye = sp.identity(n, format="csr")
     Z = lambda k: sp.csr_matrix((k, n))  # noqa: E731
     m = D.shape[0]
-    # variables x = [R, V, t, u]; t_s is the min margin at s, u_s bounds |R_s|
+    # variables x = [R, V, t, u]: t_s is the smallest margin at s, u_s bounds |R_s|. The bound
+    # t_s >= 0 together with t_s <= every margin at s is the constraint "margins >= 0", so those
+    # rows need not be written twice.
     A_ub = sp.vstack(
         [
-            sp.hstack([Z(m), -D, Z(m), Z(m)]),  # margins >= 0
-            sp.hstack([Z(m), -D, T, Z(m)]),  # t_s <= every margin at s
+            sp.hstack([Z(m), -D, T, Z(m)]),  # t_s <= (P_pi(s) - P_a(s)) V
             sp.hstack([eye, Z(n), Z(n), -eye]),  # R <= u
             sp.hstack([-eye, Z(n), Z(n), -eye]),  # -R <= u
         ]
     ).tocsc()
     b_ub = np.zeros(A_ub.shape[0])
-    A_eq = sp.hstack([-eye, eye - gamma * P_pi, Z(n), Z(n)]).tocsc()
+    A_eq = sp.hstack([-eye, eye - gamma * P_pi, Z(n), Z(n)]).tocsc()  # (I - gamma P_pi) V = R
     b_eq = np.zeros(n)
     has_t = np.zeros(n, dtype=bool)
     has_t[known] = True
@@ -591,7 +592,7 @@ def lp_irl(
     bounds = (
         [(-r_max, r_max)] * n
         + [(None, None)] * n
-        + [(None, None) if k else (0.0, 0.0) for k in has_t]
+        + [(0.0, None) if k else (0.0, 0.0) for k in has_t]
         + [(0.0, r_max)] * n
     )
     res = linprog(c, A_ub=A_ub, b_ub=b_ub, A_eq=A_eq, b_eq=b_eq, bounds=bounds, method="highs")
