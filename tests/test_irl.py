@@ -268,3 +268,24 @@ def test_sampled_lp_irl_finds_a_reward_whose_policy_matches_the_expert():
     assert evd.normalized < 0.2
     with pytest.raises(ValueError, match="n_rounds"):
         irl.lp_irl_sampled(world.P, demos, gamma=0.9, n_rounds=0)
+
+
+def test_cli_run_writes_metrics_and_figures(tmp_path):
+    from rlpractice.cli import run_chapter
+
+    metrics = run_chapter("irl", budget="tiny", out=tmp_path)
+    assert (tmp_path / "metrics.json").exists()
+    assert set(metrics["figures"]) == {
+        "fixed_sets.png",
+        "ng_russell.png",
+        "evd_vs_demos.png",
+        "runtime.png",
+    }
+    assert all((tmp_path / name).stat().st_size > 0 for name in metrics["figures"])
+    assert (
+        metrics["fixed_sets"]["1"]["lp_certified"]
+        and metrics["fixed_sets"]["1"]["maxent_converged"]
+    )
+    assert metrics["ng_russell"]["gamma=0.2,lambda=1.05"]["goal_share"] > 0.5
+    assert set(metrics["evd_vs_demos"]) >= {"n_demos", "MaxEnt IRL", "LP IRL (section 3)"}
+    assert len(metrics["runtime"]["MaxEnt IRL"]) == len(metrics["runtime"]["sizes"])

@@ -201,10 +201,9 @@ def run(out_dir: Path, seed: int) -> dict:
 
     from rlpractice.plotting import save_figure
 
-    n_demos = budget(tiny=[2, 10], small=[1, 5, 20, 100], full=[1, 2, 5, 10, 20, 50, 100])
-    n_seeds = budget(tiny=2, small=3, full=5)
-    sizes = budget(tiny=[5, 8], small=[5, 10, 20], full=[5, 10, 20, 32])
-    n_runtime_demos = budget(tiny=100, small=1000, full=1000)
+    n_demos = budget(tiny=[3, 10], small=[1, 5, 20, 100], full=[1, 2, 5, 10, 20, 50, 100])
+    n_seeds = budget(tiny=1, small=3, full=5)
+    sizes = budget(tiny=[4, 6], small=[5, 10, 20], full=[5, 10, 20, 32])
 
     fixed = {which: fixed_set(which) for which in (1, 2)}
     save_figure(figure_fixed_sets(fixed), out_dir / "fixed_sets.png")
@@ -213,7 +212,7 @@ def run(out_dir: Path, seed: int) -> dict:
     save_figure(figure_ng_russell(ng), out_dir / "ng_russell.png")
     evd = evd_vs_demos(n_demos, spawn_seeds(seed, n_seeds))
     save_figure(figure_evd(n_demos, evd), out_dir / "evd_vs_demos.png")
-    times = runtime_vs_size(sizes, n_demos=n_runtime_demos, seed=seed)
+    times = runtime_vs_size(sizes, seed=seed)
     save_figure(figure_runtime(sizes, times), out_dir / "runtime.png")
     plt.close("all")
     return {
