@@ -97,11 +97,15 @@ def _set_quiet_defaults() -> None:
     # Telemetry and progress noise off; one torch thread, which measured faster than two here.
     os.environ.setdefault("HF_HUB_DISABLE_TELEMETRY", "1")
     os.environ.setdefault("TOKENIZERS_PARALLELISM", "false")
+    import datasets
     import torch
     import transformers
 
     torch.set_num_threads(int(os.environ.get("RLPRACTICE_TORCH_THREADS", "1")))
-    transformers.logging.set_verbosity_error()  # load reports and config notes drown the lesson
+    # Load reports, weight-loading bars and dataset-map bars drown the lesson; our own bars stay.
+    transformers.logging.set_verbosity_error()
+    transformers.utils.logging.disable_progress_bar()
+    datasets.disable_progress_bars()
 
 
 def cache_root(cache_dir: str | Path | None = None) -> Path:
