@@ -63,7 +63,7 @@ def generate(
     device = next(model.parameters()).device
     model.eval()
     all_ids, all_mask, completions, lengths = [], [], [], []
-    with torch.random.fork_rng(devices=[] if device.type == "cpu" else [device]):
+    with torch.random.fork_rng(devices=[device.index or 0] if device.type == "cuda" else []):
         torch.manual_seed(seed)
         enc = tokenizer(list(prompts), padding=True, padding_side="left", return_tensors="pt")
         width = enc["input_ids"].shape[1]

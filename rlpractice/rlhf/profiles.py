@@ -419,6 +419,7 @@ def _load_tiny(path: Path, seed: int) -> Profile:
 def _load_full(seed: int) -> Profile:
     """The book's setup from the Hub: GPT-2 tuned on IMDB, DistilBERT sentiment, IMDB openings."""
     import datasets
+    import torch
     from transformers import (
         AutoModelForCausalLM,
         AutoModelForSequenceClassification,
@@ -427,12 +428,16 @@ def _load_full(seed: int) -> Profile:
 
     from rlpractice.rlhf.reward import ClassifierReward
 
+    # The book's models are meant for a GPU (Colab); TRL moves its own copies, these serve judging.
+    device = "cuda" if torch.cuda.is_available() else "cpu"
     tokenizer = AutoTokenizer.from_pretrained(FULL["policy"], padding_side="left")
     if tokenizer.pad_token is None:
         tokenizer.pad_token = tokenizer.eos_token  # GPT-2 has no pad token
-    policy = AutoModelForCausalLM.from_pretrained(FULL["policy"]).eval()
-    reference = AutoModelForCausalLM.from_pretrained(FULL["policy"]).eval().requires_grad_(False)
-    classifier = AutoModelForSequenceClassification.from_pretrained(FULL["classifier"]).eval()
+    policy = AutoModelForCausalLM.from_pretrained(FULL["policy"]).to(device).eval()
+    reference = AutoModelForCausalLM.from_pretrained(FULL["policy"]).to(device).eval()
+    reference.requires_grad_(False)
+    classifier = AutoModelForSequenceClassification.from_pretrained(FULL["classifier"])
+    classifier = classifier.to(device).eval()
     clf_tokenizer = AutoTokenizer.from_pretrained(FULL["classifier"])
     imdb_train = datasets.load_dataset(FULL["dataset"], split="train")
     imdb_test = datasets.load_dataset(FULL["dataset"], split="test")
