@@ -89,14 +89,14 @@ def imitation_worker(task: Path, out: Path) -> None:
         linf_eps=TOL,
         log_interval=None,
     )
-    start_time = time.perf_counter()
+    start_time, start_cpu = time.perf_counter(), time.process_time()
     visitation = trainer.train(max_iter=IMITATION_MAX_ITER)
-    seconds = time.perf_counter() - start_time
+    seconds, cpu = time.perf_counter() - start_time, time.process_time() - start_cpu
     with torch.no_grad():
         obs = torch.as_tensor(env.observation_matrix, dtype=net.dtype)
         reward = mce_irl.squeeze_r(net(obs, None, None, None)).numpy().astype(float)
     mismatch = float(np.abs(visitation - demo_om).max())
-    result = {"seconds": seconds, "reward": reward.tolist(), "mismatch": mismatch}
+    result = {"seconds": seconds, "cpu": cpu, "reward": reward.tolist(), "mismatch": mismatch}
     out.write_text(json.dumps(result))
 
 
@@ -149,11 +149,12 @@ def run_one(N: int, seed: int, repeats: int, tmp: Path | None) -> dict:
     def evd(reward):
         return irl.expected_value_difference(P, R, reward, gamma=GAMMA_EVD, start_dist=start)
 
-    ours_t = []
+    ours_t, ours_cpu = [], []
     for _ in range(repeats):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         res = irl.maxent_irl(P, demos, start_dist=start, tol=TOL, max_iters=5000)
         ours_t.append(time.perf_counter() - t0)
+        ours_cpu.append(time.process_time() - c0)
     _, expert = irl.value_iteration(P, R, GAMMA_EVD)
     lp_t, lp_cpu = [], []
     for _ in range(repeats):
@@ -165,6 +166,7 @@ def run_one(N: int, seed: int, repeats: int, tmp: Path | None) -> dict:
         "N": N,
         "seed": seed,
         "ours_s": float(np.median(ours_t)),
+        "ours_cpu_s": float(np.median(ours_cpu)),
         "ours_iters": res.iterations,
         "ours_mismatch": res.mismatch_history[-1],
         "ours_evd": evd(res.reward).normalized,
@@ -184,17 +186,19 @@ def run_one(N: int, seed: int, repeats: int, tmp: Path | None) -> dict:
         result = run_imitation(task, tmp)
         if result is not None:
             row["imit_s"] = result["seconds"]
+            row["imit_cpu_s"] = result["cpu"]
             row["imit_mismatch"] = result["mismatch"]
             row["imit_evd"] = evd(np.array(result["reward"])).normalized
     return row
 
 
 def print_table(rows: list[dict]) -> None:
-    """Per grid size: medians over the demonstration seeds (speed-up and dEVD per seed first)."""
+    """Per grid size, medians over the demonstration seeds. Times are wall and CPU seconds: the
+    machine may be shared, and CPU time is what contention disturbs least."""
     head = (
-        f"{'N':>3} {'seeds':>5} {'ours s':>7} {'iters':>5} {'EVD':>6} | {'imitation s':>11} "
-        f"{'EVD':>6} | {'speed-up':>8} {'dEVD':>7} {'max dEVD':>8} | {'LP s':>6} {'LP cpu':>6} "
-        f"{'LP EVD':>6} {'cert':>4}"
+        f"{'N':>3} {'seeds':>5} | {'ours wall':>9} {'cpu':>6} {'iters':>5} {'EVD':>6} | "
+        f"{'imitation wall':>14} {'cpu':>7} {'EVD':>6} | {'speed-up wall':>13} {'cpu':>6} "
+        f"{'dEVD':>7} {'worst':>7} | {'LP wall':>7} {'cpu':>5} {'EVD':>6} {'cert':>4}"
     )
     print("\n" + head + "\n" + "-" * len(head))
     for N in sorted({r["N"] for r in rows}):
@@ -203,23 +207,24 @@ def print_table(rows: list[dict]) -> None:
         def med(key, group=group):
             return float(np.median([r[key] for r in group]))
 
-        line = f"{N:3d} {len(group):5d} {med('ours_s'):7.2f} {med('ours_iters'):5.0f} "
-        line += f"{med('ours_evd'):6.4f} | "
+        line = f"{N:3d} {len(group):5d} | {med('ours_s'):9.2f} {med('ours_cpu_s'):6.2f} "
+        line += f"{med('ours_iters'):5.0f} {med('ours_evd'):6.4f} | "
         if all("imit_s" in r for r in group):
-            speedups = [r["imit_s"] / r["ours_s"] for r in group]
+            wall = np.median([r["imit_s"] / r["ours_s"] for r in group])
+            cpu = np.median([r["imit_cpu_s"] / r["ours_cpu_s"] for r in group])
             devd = [r["ours_evd"] - r["imit_evd"] for r in group]
-            line += f"{med('imit_s'):11.2f} {med('imit_evd'):6.4f} | "
-            line += f"{np.median(speedups):7.1f}x {np.median(devd):+7.4f} {max(devd):+8.4f} | "
+            line += f"{med('imit_s'):14.2f} {med('imit_cpu_s'):7.2f} {med('imit_evd'):6.4f} | "
+            line += f"{wall:12.1f}x {cpu:5.1f}x {np.median(devd):+7.4f} {max(devd):+7.4f} | "
         else:
-            line += f"{'skipped':>11} {'':6} | {'':8} {'':7} {'':8} | "
+            line += f"{'skipped':>14} {'':7} {'':6} | {'':13} {'':6} {'':7} {'':7} | "
         certified = all(r["lp_certified"] for r in group)
-        line += f"{med('lp_s'):6.2f} {med('lp_cpu_s'):6.2f} {med('lp_evd'):6.4f} {certified!s:>4}"
+        line += f"{med('lp_s'):7.2f} {med('lp_cpu_s'):5.2f} {med('lp_evd'):6.4f} {certified!s:>4}"
         print(line)
     print(
-        "\nmedians over seeds; speed-up = imitation's time / ours (same demonstrations, P and"
-        " visitation);\ndEVD = our normalised EVD - imitation's (gamma 0.99), median and worst"
-        " seed; LP = Ng & Russell\nsection 3 (l1 1.05), wall and CPU seconds, certified = Theorem 3"
-        " holds in every seed"
+        "\nmedians over seeds; speed-up = imitation's time / ours per seed (same demonstrations,"
+        " P and visitation),\nthen the median; dEVD = our normalised EVD - imitation's (gamma"
+        " 0.99): median and worst seed;\nLP = Ng & Russell section 3 (l1 1.05); cert = Theorem 3"
+        " holds for every seed"
     )
 
 

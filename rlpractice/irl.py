@@ -156,25 +156,45 @@ def _forward(PsT: sp.csr_matrix, policy: np.ndarray, start_dist: np.ndarray) -> 
     return d
 
 
+def _successor_table(P: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """For each state, the states any action can reach, and each action's probability of them.
+
+    Returns successors (S, K) and probs (A, S, K), K the most successors of any state (4 on a
+    grid), padded with the state itself at probability 0. One gather of V[successors[s]] then
+    serves all actions of s, which is what makes the compiled passes fast."""
+    n_actions, n_states, _ = P.shape
+    reach = P.max(axis=0) > 0
+    K = int(reach.sum(axis=1).max())
+    successors = np.repeat(np.arange(n_states)[:, None], K, axis=1)
+    for s in range(n_states):
+        nxt = np.flatnonzero(reach[s])
+        successors[s, : len(nxt)] = nxt
+    probs = np.take_along_axis(P, np.broadcast_to(successors, (n_actions, n_states, K)), axis=2)
+    probs[:, reach.sum(axis=1)[:, None] <= np.arange(K)] = 0.0
+    return successors, np.ascontiguousarray(probs)
+
+
 @numba.njit(cache=True)
-def _soft_passes_compiled(indptr, indices, data, reward, start_dist, horizon, n_actions):
-    """`soft_backward_pass` then `expected_visitation`, fused over the CSR arrays of the stacked
-    P (row a * n_states + s). The same arithmetic as the numpy versions (a test checks they agree);
+def _soft_passes_compiled(successors, probs, reward, start_dist, horizon):
+    """`soft_backward_pass` then `expected_visitation`, fused, over the successor table of
+    `_successor_table`. The same arithmetic as the numpy versions (a test checks they agree);
     compiled because maxent_irl runs both passes hundreds of times.
     Returns V (H + 1, S), policy (H, A, S) and the visitation counts D (S,)."""
-    n_states = reward.shape[0]
+    n_actions, n_states, K = probs.shape
     V = np.empty((horizon + 1, n_states))
     policy = np.empty((horizon, n_actions, n_states))
     V[horizon] = reward
     Q = np.empty(n_actions)
+    v_next = np.empty(K)
     for t in range(horizon - 1, -1, -1):
         for s in range(n_states):
+            for k in range(K):
+                v_next[k] = V[t + 1, successors[s, k]]
             q_max = -np.inf
             for a in range(n_actions):
-                row = a * n_states + s
                 q = reward[s]
-                for k in range(indptr[row], indptr[row + 1]):
-                    q += data[k] * V[t + 1, indices[k]]
+                for k in range(K):
+                    q += probs[a, s, k] * v_next[k]
                 Q[a] = q
                 q_max = max(q_max, q)
             total = 0.0
@@ -186,16 +206,19 @@ def _soft_passes_compiled(indptr, indices, data, reward, start_dist, horizon, n_
                 policy[t, a, s] = Q[a] / total
     d = start_dist.copy()
     D = start_dist.copy()
+    mix = np.empty(K)
     for t in range(horizon):
         d_next = np.zeros(n_states)
         for s in range(n_states):
             if d[s] == 0.0:
                 continue
+            mix[:] = 0.0
             for a in range(n_actions):
                 w = policy[t, a, s] * d[s]
-                row = a * n_states + s
-                for k in range(indptr[row], indptr[row + 1]):
-                    d_next[indices[k]] += w * data[k]
+                for k in range(K):
+                    mix[k] += w * probs[a, s, k]
+            for k in range(K):
+                d_next[successors[s, k]] += mix[k]
         d = d_next
         D += d
     return V, policy, D
@@ -305,7 +328,8 @@ def maxent_irl(
     n_actions, n_states, _ = P.shape
     paths = _demo_array(P, demos, horizon)
     H = paths.shape[1] - 1
-    F = np.eye(n_states) if features is None else np.asarray(features, dtype=float)
+    one_hot = features is None
+    F = np.eye(n_states) if one_hot else np.asarray(features, dtype=float)
     if F.ndim != 2 or F.shape[0] != n_states:
         raise ValueError(f"features must have shape ({n_states}, k), got {F.shape}")
     if start_dist is None:
@@ -322,18 +346,16 @@ def maxent_irl(
             f"tol and lr must be > 0 and max_iters >= 1 (got {tol}, {lr}, {max_iters})"
         )
 
-    Ps = _stacked(P)
+    successors, probs = _successor_table(P)
     demo_D = np.bincount(paths.ravel(), minlength=n_states) / len(paths)
-    mu_demo = F.T @ demo_D
+    mu_demo = demo_D if one_hot else F.T @ demo_D
     history: list[float] = []
     cache: dict = {}
 
     def evaluate(theta: np.ndarray) -> tuple[float, np.ndarray]:
-        reward = F @ theta
-        V, policy, D = _soft_passes_compiled(
-            Ps.indptr, Ps.indices, Ps.data, reward, start_dist, H, n_actions
-        )
-        grad = F.T @ D - mu_demo + l2 * theta
+        reward = theta if one_hot else F @ theta  # skip the identity's n^2 products
+        V, policy, D = _soft_passes_compiled(successors, probs, reward, start_dist, H)
+        grad = (D if one_hot else F.T @ D) - mu_demo + l2 * theta
         cache.update(theta=theta.copy(), policy=policy, D=D, mismatch=np.abs(grad).max())
         return float(start_dist @ V[0] - theta @ mu_demo + 0.5 * l2 * theta @ theta), grad
 

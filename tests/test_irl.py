@@ -99,8 +99,9 @@ def test_compiled_passes_agree_with_numpy():
     world = GridWorld(5, slip=0.3)
     rng = np.random.default_rng(3)
     R, start = rng.normal(size=25), rng.dirichlet(np.ones(25))
-    Ps = irl._stacked(world.P)
-    V, policy, D = irl._soft_passes_compiled(Ps.indptr, Ps.indices, Ps.data, R, start, 7, 4)
+    successors, probs = irl._successor_table(world.P)
+    assert successors.shape == (25, 4)  # four moves: neighbours, or the cell itself at a wall
+    V, policy, D = irl._soft_passes_compiled(successors, probs, R, start, 7)
     V_ref, policy_ref = irl.soft_backward_pass(world.P, R, 7)
     np.testing.assert_allclose(V, V_ref, atol=1e-12)
     np.testing.assert_allclose(policy.transpose(0, 2, 1), policy_ref, atol=1e-12)
