@@ -55,3 +55,15 @@ def test_bad_inputs_raise_value_errors_naming_the_argument():
         corpus.make_review("sarcastic", 0)
     with pytest.raises(ValueError, match="n must be positive"):
         corpus.preference_pairs(-1, 0)
+
+
+def test_importing_the_chapter_does_not_load_torch_or_transformers():
+    import subprocess
+    import sys
+
+    code = (
+        "import sys, rlpractice, rlpractice.rlhf, rlpractice.rlhf.corpus, rlpractice.rlhf.judge; "
+        "heavy = {'torch', 'transformers', 'trl', 'peft', 'datasets'} & set(sys.modules); "
+        "assert not heavy, heavy"
+    )
+    subprocess.run([sys.executable, "-c", code], check=True)

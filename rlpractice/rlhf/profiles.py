@@ -173,7 +173,8 @@ def load_profile(
     """Load (building on first use) the `tiny` or `full` profile; `auto` picks one.
 
     `seed` seeds the tiny build (corpus, pretraining, classifier); the same seed gives the same
-    models. `cache_dir` overrides the cache folder (see `cache_root`).
+    models. `cache_dir` overrides the cache folder (see `cache_root`). Choosing `tiny` sets
+    `HF_HUB_OFFLINE=1` for the process (unless already set), so nothing waits on the network.
     """
     chosen = resolve_profile(name)
     if chosen == "tiny":
