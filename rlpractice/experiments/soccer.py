@@ -100,7 +100,8 @@ def run(out_dir: Path, seed: int) -> dict:
 
     fig, axes = plt.subplots(1, 2, figsize=(8.5, 3.4))
     soccer.draw_board(soccer.START_STATES[0], ax=axes[0], title="start (A has the ball)")
-    mixed = soccer.encode(soccer.cell(1, 2), soccer.cell(1, 1), soccer.BALL_A)
+    # the probabilistic choice: A with the ball, B in front of the goal
+    mixed = soccer.encode(soccer.cell(1, 1), soccer.cell(1, 0), soccer.BALL_A)
     soccer.draw_board(
         mixed, ax=axes[1], policy=shapley.policy_a[mixed], title="minimax strategy of A (Shapley)"
     )
