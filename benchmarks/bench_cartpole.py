@@ -5,9 +5,10 @@
 
 Solved means the greedy policy's mean return over 20 fresh episodes reaches 475. Every method
 is checked the same way: with `rlpractice.cartpole.play_episodes` on 20 side-by-side episodes,
-only once its recent training returns reach 0.6 * 475, stopping a check early once it can no
-longer pass. The clock is CPU seconds of this process (`time.process_time`), checks included,
-so other load on the machine matters less than for wall time. PPO uses the rl-baselines3-zoo
+only once its recent training returns reach 0.3 * 475, at most once per 1,000 training steps,
+stopping a check early once it can no longer pass. The clock is CPU seconds of this process
+(`time.process_time`), checks included, so other load on the machine matters less than for
+wall time. PPO uses the rl-baselines3-zoo
 hyperparameters for CartPole-v1 (n_envs 8, n_steps 32, batch 256, gae_lambda 0.8, gamma 0.98,
 n_epochs 20, ent_coef 0, learning rate and clip range decayed linearly from 1e-3 and 0.2 over
 the zoo's 1e5 steps). Needs the `bench` extra: `pip install -e ".[bench]"`.
@@ -28,7 +29,7 @@ import torch
 from rlpractice import cartpole
 from rlpractice.repro import spawn_seeds
 
-TARGET, EVAL_EPISODES, EVAL_FRACTION = 475.0, 20, 0.6
+TARGET, EVAL_EPISODES, EVAL_FRACTION, EVAL_INTERVAL = 475.0, 20, cartpole.EVAL_FRACTION, 1_000
 PPO_MAX_STEPS = 100_000  # the zoo's n_timesteps; the schedules decay over it
 TEXTBOOK_MAX_STEPS = 100_000
 FAST_MAX_STEPS = 300_000
@@ -41,6 +42,7 @@ def run_reinforce(seed: int, noise: float, **kwargs) -> dict:
         target_return=TARGET,
         eval_episodes=EVAL_EPISODES,
         eval_fraction=EVAL_FRACTION,
+        eval_interval=EVAL_INTERVAL,
         show_progress=False,
         **kwargs,
     )
@@ -72,13 +74,17 @@ def run_ppo(seed: int, noise: float, max_steps: int = PPO_MAX_STEPS) -> dict:
 
     class SolvedCheck(BaseCallback):
         solved = False
+        last_check = -EVAL_INTERVAL
 
         def _on_step(self) -> bool:
             infos = self.model.ep_info_buffer
             if not any(self.locals["dones"]) or len(infos) < 10:
                 return True
+            if self.num_timesteps - SolvedCheck.last_check < EVAL_INTERVAL:
+                return True
             if np.mean([info["r"] for info in list(infos)[-10:]]) < EVAL_FRACTION * TARGET:
                 return True
+            SolvedCheck.last_check = self.num_timesteps
 
             def act(obs):
                 return self.model.predict(obs, deterministic=True)[0]
@@ -92,7 +98,7 @@ def run_ppo(seed: int, noise: float, max_steps: int = PPO_MAX_STEPS) -> dict:
             SolvedCheck.solved = rewards.sum(axis=0).mean() >= TARGET
             return not SolvedCheck.solved
 
-    SolvedCheck.solved = False
+    SolvedCheck.solved, SolvedCheck.last_check = False, -EVAL_INTERVAL
     cpu0 = time.process_time()
     model = PPO(
         "MlpPolicy",

@@ -305,6 +305,7 @@ def reinforce(
     target_return: float | None = None,
     eval_episodes: int = 20,
     eval_fraction: float = EVAL_FRACTION,
+    eval_interval: int = 1_000,
     env_id: str = ENV_ID,
     vectorization_mode: str = "auto",
     show_progress: bool = True,
@@ -316,8 +317,9 @@ def reinforce(
     batch's overall mean (`baseline=None`, i.e. normalised returns); then divided by their std.
     Training stops at `max_env_steps` or, with `target_return`, when the greedy policy's mean
     return over `eval_episodes` fresh episodes reaches it. That check runs only once the recent
-    training returns reach `eval_fraction * target_return`, and a check that can no longer pass
-    stops early, so checking stays a small part of the CPU time.
+    training returns reach `eval_fraction * target_return`, at most once per `eval_interval`
+    training env steps, and a check that can no longer pass stops early, so checking stays a
+    small part of the CPU time.
     """
     if max_env_steps < 1:
         raise ValueError(f"max_env_steps must be >= 1, got {max_env_steps}")
@@ -331,6 +333,8 @@ def reinforce(
         raise ValueError(f"gamma must be in [0, 1], got {gamma}")
     if eval_episodes < 1:
         raise ValueError(f"eval_episodes must be >= 1, got {eval_episodes}")
+    if eval_interval < 0:
+        raise ValueError(f"eval_interval must be >= 0, got {eval_interval}")
     if not 0.0 <= eval_fraction <= 1.0:
         raise ValueError(f"eval_fraction must be in [0, 1], got {eval_fraction}")
     if target_return is not None and not np.isfinite(target_return):
@@ -357,7 +361,7 @@ def reinforce(
     recent = max(num_envs, 10)  # episodes behind the "recent training return"
     bar = progress(total=max_env_steps, disable=not show_progress, unit="step", desc="REINFORCE")
     try:
-        next_seed = env_seed
+        next_seed, last_check = env_seed, -eval_interval
         while result.env_steps < max_env_steps:
             obs, actions, rewards, alive = play_episodes(envs, act, seed=next_seed)
             steps = len(rewards)
@@ -385,9 +389,12 @@ def reinforce(
             optimizer.step()
             result.updates += 1
 
-            if target_return is not None and (
-                np.mean(result.episode_returns[-recent:]) >= eval_fraction * target_return
+            if (
+                target_return is not None
+                and result.env_steps - last_check >= eval_interval
+                and np.mean(result.episode_returns[-recent:]) >= eval_fraction * target_return
             ):
+                last_check = result.env_steps
                 _, _, eval_rewards, _ = play_episodes(
                     eval_envs,
                     greedy_act,
