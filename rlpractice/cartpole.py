@@ -175,21 +175,22 @@ def actor(
             for t in (policy[0].weight, policy[0].bias, policy[2].weight, policy[2].bias)
         )
 
-        def logits_of(obs: np.ndarray) -> np.ndarray:
-            return np.tanh(obs @ w1.T + b1) @ w2.T + b2
+        def gap_of(obs: np.ndarray) -> np.ndarray:  # log pi(right|s) - log pi(left|s)
+            return np.tanh(obs @ w1.T + b1) @ (w2[1] - w2[0]) + (b2[1] - b2[0])
     else:
 
-        def logits_of(obs: np.ndarray) -> np.ndarray:
+        def gap_of(obs: np.ndarray) -> np.ndarray:
             with torch.no_grad():
-                return policy(torch.as_tensor(obs, dtype=torch.float32)).numpy()
+                logits = policy(torch.as_tensor(obs, dtype=torch.float32)).numpy()
+            return logits[:, 1] - logits[:, 0]
 
     def act(obs: np.ndarray) -> np.ndarray:
-        logits = logits_of(obs)
-        gap = logits[:, 1] - logits[:, 0]  # log pi(right|s) - log pi(left|s)
+        gap = gap_of(obs)
         if greedy:
             return (gap > 0).astype(np.int64)
-        p_right = 1.0 / (1.0 + np.exp(-gap))
-        return (rng.random(len(gap)) < p_right).astype(np.int64)
+        # a < pi(right|s) for a ~ U(0, 1), written as log(a / (1 - a)) < gap
+        u = rng.random(len(gap))
+        return (np.log(u / (1.0 - u)) < gap).astype(np.int64)
 
     return act
 
@@ -231,10 +232,11 @@ def play_episodes(
         act_buf.append(actions)
         alive_buf.append(alive.copy())
         obs, rewards, terminated, truncated, _ = envs.step(actions)
-        rew_buf.append(np.where(alive, rewards, 0.0))
-        total += rew_buf[-1].sum()
+        rewards = rewards * alive
+        rew_buf.append(rewards)
         alive &= ~(terminated | truncated)
         if target_total is not None and max_steps is not None:
+            total += rewards.sum()
             if total + alive.sum() * (max_steps - len(rew_buf)) < target_total:
                 break
     return np.stack(obs_buf), np.stack(act_buf), np.stack(rew_buf), np.stack(alive_buf)
