@@ -279,7 +279,8 @@ class TrainResult:
     every training environment step; evaluation steps are not counted, but their CPU time is
     part of `cpu_seconds` (process time) and `wall_seconds`. `solved` is True when the greedy
     policy reached `target_return` over `eval_episodes` fresh episodes, at env step
-    `solved_at_step`.
+    `solved_at_step`; `eval_returns` lists the greedy mean of every check made, and `updates`
+    counts gradient steps. `policy` maps float32 observations `(n, 4)` to logits `(n, 2)`.
     """
 
     policy: nn.Module
