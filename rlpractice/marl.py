@@ -70,6 +70,12 @@ def check_policy(policy, name: str = "policy") -> np.ndarray:
     return np.ascontiguousarray(policy)
 
 
+def _check_gamma(gamma: float) -> float:
+    if not 0.0 <= gamma < 1.0:
+        raise ValueError(f"gamma must be in [0, 1) for value iteration to converge, got {gamma}")
+    return float(gamma)
+
+
 def _check_side(side: str) -> str:
     if side not in SIDES:
         raise ValueError(f"side must be 'A' or 'B', got {side!r}")
@@ -340,8 +346,7 @@ def _play(
 ) -> TrainStats:
     if player_a is player_b:
         raise ValueError("player_a and player_b must be two objects (self-play uses two learners)")
-    if not 0.0 <= draw_prob <= 1.0:
-        raise ValueError(f"draw_prob must be in [0, 1], got {draw_prob}")
+    soccer._check_prob(draw_prob, "draw_prob")
     steps = _check_steps(steps)
     next_state, reward_a = soccer.transition_table(bool(own_goals))
     Q_a, V_a, pi_a, alpha_a, decay_a, explore_a, gamma_a = _side_arrays(player_a, "player_a")
@@ -439,6 +444,8 @@ def challenger_test(
     Returns the match from the frozen policy's point of view (its wins, losses, % won).
     """
     side = _check_side(side)
+    train_steps = _check_steps(train_steps, "train_steps")
+    test_steps = _check_steps(test_steps, "test_steps")
     rng = make_rng(seed)
     frozen = FixedPlayer(_as_policy(policy, "policy"))
     challenger = QLearningPlayer(decay=decay_for(max(train_steps, 1)))
@@ -470,6 +477,7 @@ def best_response(
     (deterministic response policy (800, 5), the responder's values V (800,)).
     """
     side = _check_side(side)
+    gamma = _check_gamma(gamma)
     pi = _as_policy(policy, "policy")
     sign = -1.0 if side == "A" else 1.0  # the responder's payoffs are sign * A's payoffs
     V = np.zeros(N_STATES)
@@ -502,9 +510,10 @@ def match_outcome(
     policy_a, policy_b, *, draw_prob: float = 0.1, own_goals: bool = False
 ) -> Outcome:
     """The exact outcome of a game between two frozen policies (no sampling): the absorbing
-    Markov chain of the board, solved with one linear system per quantity."""
-    if not 0.0 <= draw_prob < 1.0:
-        raise ValueError(f"draw_prob must be in [0, 1), got {draw_prob}")
+    Markov chain of the board over the 760 reachable states, solved with one linear system for
+    the three quantities. With `draw_prob=0` a pair of policies that can play forever without a
+    goal has no finite game length; the solve then fails with a ValueError."""
+    draw_prob = soccer._check_prob(draw_prob, "draw_prob")
     pi_a = _as_policy(policy_a, "policy_a")
     pi_b = _as_policy(policy_b, "policy_b")
     next_state, reward_a = soccer.transition_table(bool(own_goals))
@@ -518,17 +527,25 @@ def match_outcome(
     ).reshape(N_STATES, N_STATES)
     goal_a = (weight * (reward_a > 0)).sum(axis=(1, 2, 3))
     goal_b = (weight * (reward_a < 0)).sum(axis=(1, 2, 3))
-    system = np.eye(N_STATES) - (1.0 - draw_prob) * P
-    solved = np.linalg.solve(system, np.stack([goal_a, goal_b, np.ones(N_STATES)], axis=1))
-    start = list(soccer.START_STATES)
-    p_a, p_b, length = solved[start].mean(axis=0)
+    # the unreachable states (both players on one square) only lead to themselves: leave them out
+    valid = soccer.VALID
+    system = np.eye(int(valid.sum())) - (1.0 - draw_prob) * P[np.ix_(valid, valid)]
+    rhs = np.stack([goal_a, goal_b, np.ones(N_STATES)], axis=1)[valid]
+    try:
+        solved = np.linalg.solve(system, rhs)
+    except np.linalg.LinAlgError:
+        raise ValueError(
+            f"with draw_prob={draw_prob} these policies can play forever without a goal"
+        ) from None
+    start = np.searchsorted(np.flatnonzero(valid), soccer.START_STATES)
     # the linear solve can leave -1e-17 where a probability is 0
+    p_a, p_b, length = solved[start].mean(axis=0)
     p_a, p_b = max(p_a, 0.0), max(p_b, 0.0)
     decided = p_a + p_b
     return Outcome(
         float(p_a),
         float(p_b),
-        float(1.0 - decided),
+        float(max(1.0 - decided, 0.0)),
         float(length),
         float(100.0 * p_a / decided) if decided > 0 else float("nan"),
     )
@@ -538,7 +555,14 @@ def worst_case(
     policy, side: str, *, draw_prob: float = 0.1, gamma: float = 0.9, own_goals: bool = False
 ) -> float:
     """Exploitability without learning noise: the % won (of goal-ended games, exactly) by
-    `policy` on `side` against its exact `best_response`."""
+    `policy` on `side` against its exact `best_response`.
+
+    That response maximises the responder's discounted return, i.e. its P(win) - P(loss) when
+    gamma = 1 - draw_prob (the defaults), as Littman's challenger tries to. A responder aiming
+    at the ratio wins / (wins + losses) itself, e.g. by playing for draws, could push the %
+    won lower. Against a minimax policy no opponent does better than 50% (its margin
+    P(win) - P(loss) is at most the game's value at the start, 0), so there the two agree.
+    """
     side = _check_side(side)
     response, _ = best_response(policy, side, gamma=gamma, own_goals=own_goals)
     pair = (policy, response) if side == "A" else (response, policy)
@@ -577,8 +601,7 @@ def shapley_minimax(
 ) -> ShapleySolution:
     """Shapley's (1953) value iteration V(s) <- val[Q(s, ., .)] with
     Q(s, a, b) = E[r_A + gamma V(s')], every matrix game solved exactly."""
-    if not 0.0 <= gamma < 1.0:
-        raise ValueError(f"gamma must be in [0, 1), got {gamma}")
+    gamma = _check_gamma(gamma)
     V = np.zeros(N_STATES)
     iterations, change = 0, np.inf
     while change >= tol and iterations < 10_000:
@@ -617,6 +640,11 @@ def learning_curve(
     """Train a setting's player A in `checkpoints` chunks; after each, evaluate it exactly:
     % won against a random B and against its best response. Returns arrays "steps",
     "vs_random", "worst_case" and the trained "player"."""
+    steps = _check_steps(steps)
+    if isinstance(checkpoints, bool) or not isinstance(checkpoints, (int, np.integer)):
+        raise ValueError(f"checkpoints must be a positive integer, got {checkpoints!r}")
+    if not 1 <= checkpoints <= max(steps, 1):
+        raise ValueError(f"checkpoints must be in 1..steps, got {checkpoints}")
     rng = make_rng(seed)
     player_a, player_b = make_players(setting, steps=steps, **learner_kwargs)
     bounds = np.linspace(0, steps, checkpoints + 1).astype(int)

@@ -172,6 +172,31 @@ def test_best_response_is_exact(shapley):
     assert V_a[START].mean() == pytest.approx(o.p_a - o.p_b, abs=1e-8)
 
 
+def test_best_response_to_the_minimax_policy_concedes_exactly_the_value(shapley):
+    # a saddle point: against Shapley's policy the best response gets minus the value of the
+    # game in every reachable state, on either side (a wrong backup or sign breaks this)
+    valid = soccer.VALID
+    _, V_b = marl.best_response(shapley.policy_a, "A")
+    np.testing.assert_allclose(V_b[valid], -shapley.V[valid], atol=1e-8)
+    _, V_a = marl.best_response(shapley.policy_b, "B")
+    np.testing.assert_allclose(V_a[valid], shapley.V[valid], atol=1e-8)
+
+
+def test_match_outcome_without_draws_and_by_symmetry():
+    # random against random: the half-turn symmetry gives both sides the same chances, and
+    # without draws every game ends with a goal
+    random = marl.RandomPlayer()
+    o = marl.match_outcome(random, random, draw_prob=0.0)
+    assert o.p_a == pytest.approx(0.5, abs=1e-9) and o.p_draw == pytest.approx(0.0, abs=1e-9)
+    assert o.percent_won == pytest.approx(50.0, abs=1e-6)
+    # every game a draw after one step
+    o = marl.match_outcome(random, random, draw_prob=1.0)
+    assert o.mean_length == pytest.approx(1.0) and o.p_draw == pytest.approx(1.0)
+    stand = np.eye(5)[np.full(800, soccer.STAND)]
+    with pytest.raises(ValueError, match="draw_prob"):
+        marl.match_outcome(stand, stand, draw_prob=0.0)  # nobody moves: no game ever ends
+
+
 def test_shapley_minimax_is_the_games_solution(shapley):
     # the board is symmetric under a half turn with the players swapped: the value is 0
     assert shapley.V[START].mean() == pytest.approx(0.0, abs=1e-9)
@@ -244,6 +269,22 @@ def test_bad_inputs_name_the_argument():
         marl.make_players("XX", steps=10)
     with pytest.raises(ValueError, match="draw_prob"):
         marl.play_match(good, good, steps=10, seed=0, draw_prob=2.0)
+    with pytest.raises(ValueError, match="draw_prob"):
+        marl.match_outcome(good, good, draw_prob=-0.1)
+    for gamma in (1.0, -0.5):
+        with pytest.raises(ValueError, match="gamma"):
+            marl.best_response(good, "A", gamma=gamma)
+    with pytest.raises(ValueError, match="gamma"):
+        marl.worst_case(good, "B", gamma=1.0)
+    with pytest.raises(ValueError, match="gamma"):
+        marl.shapley_minimax(gamma=1.0)
+    with pytest.raises(ValueError, match="train_steps"):
+        marl.challenger_test(good, "A", train_steps=-1, test_steps=10, seed=0)
+    with pytest.raises(ValueError, match="test_steps"):
+        marl.challenger_test(good, "A", train_steps=10, test_steps=1.5, seed=0)
+    for checkpoints in (0, 11):
+        with pytest.raises(ValueError, match="checkpoints"):
+            marl.learning_curve("MR", steps=10, checkpoints=checkpoints, seed=0)
 
 
 def test_cli_writes_metrics_and_figures(tmp_path):
