@@ -163,6 +163,8 @@ def finetune(
     )
     if learning_rate is None:
         learning_rate = profile.learning_rate * (10 if lora else 1)
+    if not learning_rate > 0:
+        raise ValueError(f"learning_rate must be positive, got {learning_rate}")
 
     reward_funcs = list(reward) if isinstance(reward, (list, tuple)) else [reward or profile.reward]
     if min_length > 0:
