@@ -1,6 +1,6 @@
 """Time to solve CartPole-v1: fast REINFORCE, textbook REINFORCE and Stable-Baselines3 PPO.
 
-    OPENBLAS_NUM_THREADS=1 python benchmarks/bench_cartpole.py            # 5 seeds, ~2-4 min
+    OPENBLAS_NUM_THREADS=1 python benchmarks/bench_cartpole.py            # 5 seeds, ~10 min
     OPENBLAS_NUM_THREADS=1 python benchmarks/bench_cartpole.py --seeds 2  # quicker look
 
 Solved means the greedy policy's mean return over 20 fresh episodes reaches 475. Every method
@@ -119,7 +119,7 @@ def run_ppo(seed: int, noise: float, max_steps: int = PPO_MAX_STEPS) -> dict:
     cpu = time.process_time() - cpu0
     venv.close()
     eval_envs.close()
-    return {"solved": SolvedCheck.solved, "steps": int(model.num_timesteps), "cpu": cpu}
+    return {"solved": bool(SolvedCheck.solved), "steps": int(model.num_timesteps), "cpu": cpu}
 
 
 METHODS = {
@@ -132,12 +132,14 @@ METHODS = {
 
 
 def summarise(runs: list[dict]) -> tuple[float, float, float, float, int]:
-    """(median steps, CPU median, min, max) over the solved runs, and how many solved."""
+    """(median steps of the solved runs, CPU seconds median, min, max over all runs, n solved).
+
+    A run that did not solve is timed up to its step cap, which makes the median a lower
+    bound on the method's median time to solve.
+    """
     solved = [r for r in runs if r["solved"]]
-    if not solved:
-        return (np.nan, np.nan, np.nan, np.nan, 0)
-    cpu = [r["cpu"] for r in solved]
-    steps = float(np.median([r["steps"] for r in solved]))
+    steps = float(np.median([r["steps"] for r in solved])) if solved else float("nan")
+    cpu = [r["cpu"] for r in runs]
     return (steps, float(np.median(cpu)), min(cpu), max(cpu), len(solved))
 
 
@@ -151,8 +153,8 @@ def main() -> None:
     cartpole.reinforce(seed=1000, max_env_steps=2_000, show_progress=False)
     run_ppo(1000, 0.0, max_steps=512)
     header = (
-        f"{'noise':>5}  {'method':20s} {'median steps':>12}  "
-        f"{'CPU s median':>12} {'min':>7} {'max':>7}  {'solved':>6}  {'PPO / method':>12}"
+        f"{'noise':>5}  {'method':20s} {'solved':>6} {'median steps':>12}  "
+        f"{'CPU s median':>12} {'min':>7} {'max':>7}  {'PPO / method':>12}"
     )
     lines = []
     for noise in args.noise:
@@ -161,15 +163,21 @@ def main() -> None:
             runs = [method(seed, noise) for seed in range(args.seeds)]
             stats[name] = summarise(runs)
             print(f"noise {noise}, {name}: {runs}", flush=True)
-        ppo = stats["SB3 PPO (zoo)"][1]
+        ppo = stats["SB3 PPO (zoo)"]
         for name, (steps, med, lo, hi, n_solved) in stats.items():
+            # PPO timed at its cap on unsolved seeds: the ratio is then a lower bound
+            bound = ">=" if ppo[4] < args.seeds and n_solved == args.seeds else "  "
             lines.append(
-                f"{noise:5.2f}  {name:20s} {steps:12.0f}  {med:12.3f} {lo:7.3f} {hi:7.3f}  "
-                f"{n_solved:>3}/{args.seeds:<2}  {ppo / med:12.1f}"
+                f"{noise:5.2f}  {name:20s} {n_solved:>3}/{args.seeds:<2} {steps:12.0f}  "
+                f"{med:12.3f} {lo:7.3f} {hi:7.3f}  {bound}{ppo[1] / med:10.1f}"
             )
     print("\n" + header + "\n" + "-" * len(header))
     print("\n".join(lines))
-    print("(steps and CPU seconds over the solved seeds; 'solved' counts seeds that reached 475)")
+    print(
+        "median steps: over the solved seeds. CPU seconds: over all seeds, an unsolved seed timed"
+        f" up to its cap (fast {FAST_MAX_STEPS}, textbook {TEXTBOOK_MAX_STEPS}, PPO"
+        f" {PPO_MAX_STEPS} steps)."
+    )
 
 
 if __name__ == "__main__":
