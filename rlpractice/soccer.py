@@ -83,12 +83,9 @@ def move_rules(
     On a goal the next state is the board just after the scoring move (the scorer still on its
     edge square); the game ends there and the environment resets.
     """
-    for name, value in (("action_a", action_a), ("action_b", action_b)):
-        if value not in range(N_ACTIONS):
-            raise ValueError(f"{name} must be one of 0..4 (N, S, E, W, stand), got {value!r}")
+    actions = (_check_action(action_a, "action_a"), _check_action(action_b, "action_b"))
     cell_a, cell_b, ball = decode(s)
     pos = [divmod(cell_a, N_COLS), divmod(cell_b, N_COLS)]  # pos[0] is A, pos[1] is B
-    actions = (action_a, action_b)
     for mover in (0, 1) if a_first else (1, 0):
         other = 1 - mover
         row, col = pos[mover]
@@ -108,6 +105,14 @@ def move_rules(
             continue
         pos[mover] = (row_to, col_to)
     return _state(pos, ball), 0.0, False
+
+
+def _check_action(value, name: str) -> int:
+    # integers only: int(1.7) would silently play 1
+    is_int = isinstance(value, (int, np.integer)) and not isinstance(value, (bool, np.bool_))
+    if not (is_int and 0 <= value < N_ACTIONS):
+        raise ValueError(f"{name} must be an integer 0..4 (N, S, E, W, stand), got {value!r}")
+    return int(value)
 
 
 def _state(pos: list[tuple[int, int]], ball: int) -> int:
@@ -306,7 +311,8 @@ class LittmanSoccer(ParallelEnv):
             raise ValueError(
                 f"actions must give one action for each of {self.agents}, got {actions}"
             )
-        a, b = (int(actions[k]) for k in ("A", "B"))
+        a = _check_action(actions["A"], "action_a")
+        b = _check_action(actions["B"], "action_b")
         a_first = bool(self._rng.random() < 0.5)
         s_next, r, goal = move_rules(self.state_index, a, b, a_first, own_goals=self.own_goals)
         draw = (not goal) and bool(self._rng.random() < self.draw_prob)

@@ -212,6 +212,10 @@ def test_bad_inputs_name_the_argument():
     env.reset(seed=0)
     with pytest.raises(ValueError, match="action_a"):
         env.step({"A": 7, "B": 0})
+    with pytest.raises(ValueError, match="action_b"):
+        env.step({"A": 0, "B": 1.7})  # not silently truncated to 1
+    with pytest.raises(ValueError, match="action_a"):
+        move_rules(s, True, 0, True)
     with pytest.raises(ValueError, match="actions"):
         env.step({"A": 0})
     with pytest.raises(ValueError, match="state"):
