@@ -303,10 +303,10 @@ def maxent_irl(
     features: np.ndarray | None = None,
     horizon: int | None = None,
     start_dist: np.ndarray | None = None,
-    optimizer: str = "lbfgs",
+    optimizer: str = "adam",
     lr: float = 0.1,
     tol: float = 1e-3,
-    max_iters: int = 1000,
+    max_iters: int = 5000,
     l2: float = 0.0,
     show_progress: bool = False,
 ) -> IRLResult:
@@ -320,7 +320,10 @@ def maxent_irl(
     visit), and then the unregularised optimum lies at infinity.
     `features`: (n_states, k), default one-hot (k = n_states). `horizon=None`: the longest
     demonstration's length minus one. `start_dist=None`: the demonstrations' first states.
-    `optimizer`: "lbfgs" (scipy L-BFGS-B on f) or "adam" (learning rate `lr`). Stops when the
+    `optimizer`: "adam" (step size `lr`, from theta = 0) or "lbfgs" (scipy L-BFGS-B on f). Adam is
+    the default: L-BFGS needs fewer iterations on small grids, but on large ones it drives the
+    rewards of rarely visited states far out before the mismatch test stops it, and the learned
+    reward plans worse (benchmarks/bench_irl.py, docs/chapter2.md). Stops when the
     max-norm of the gradient (the feature-expectation mismatch plus l2 * theta; for one-hot
     features and l2 = 0, the visitation mismatch) is <= `tol`, or after `max_iters` iterations.
     """

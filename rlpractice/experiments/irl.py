@@ -74,7 +74,7 @@ def learn_all(world: GridWorld, demos: list[np.ndarray], *, gamma: float, seed: 
         METHODS[1]: irl.lp_irl_sampled(
             world.P, demos, gamma=gamma, n_rounds=10, n_rollouts=50, rng=seed
         ).reward,
-        METHODS[2]: irl.maxent_irl(world.P, demos, max_iters=500, l2=1.0).reward,
+        METHODS[2]: irl.maxent_irl(world.P, demos, l2=1.0).reward,
     }
 
 
