@@ -62,7 +62,7 @@ def run(out_dir: Path, seed: int) -> dict:
     from rlpractice.cartpole import ENV_ID, UniformPolicy, evaluate
 
     n_seeds = budget(tiny=2, small=3, full=5)
-    textbook_steps = budget(tiny=3_000, small=30_000, full=100_000)
+    textbook_steps = budget(tiny=3_000, small=10_000, full=20_000)
     fast_steps = budget(tiny=30_000, small=100_000, full=200_000)
     noise_levels = budget(tiny=[0.0, 0.1], full=[0.0, 0.05, 0.1, 0.2])
     smooth = budget(tiny=5, small=20, full=50)
