@@ -307,7 +307,9 @@ class LittmanSoccer(ParallelEnv):
         return {a: self.state_index for a in self.agents}
 
     def step(self, actions: dict[str, int]):
-        if set(actions) != set(self.agents) or not self.agents:
+        if not self.agents:
+            raise ValueError("actions: the game is over (a goal or a draw); call reset() first")
+        if set(actions) != set(self.agents):
             raise ValueError(
                 f"actions must give one action for each of {self.agents}, got {actions}"
             )

@@ -183,6 +183,8 @@ def test_goal_terminates_draw_truncates_and_rewards_are_zero_sum():
     _, rewards, term, trunc, _ = env.step({"A": WEST, "B": STAND})
     assert rewards == {"A": 1.0, "B": -1.0} and all(term.values()) and not any(trunc.values())
     assert env.agents == []
+    with pytest.raises(ValueError, match="reset"):
+        env.step({"A": STAND, "B": STAND})
     env = soccer.LittmanSoccer(draw_prob=1.0)
     env.reset(seed=0)
     _, rewards, term, trunc, _ = env.step({"A": STAND, "B": STAND})
