@@ -274,13 +274,13 @@ def evaluate(
 class TrainResult:
     """What `reinforce` returns: the policy and the numbers a learning curve or a table needs.
 
-    `episode_returns[k]` is the return of the k-th finished training episode and
-    `episode_end_steps[k]` the training env steps counted when it ended. `env_steps` counts
-    every training environment step; evaluation steps are not counted, but their CPU time is
-    part of `cpu_seconds` (process time) and `wall_seconds`. `solved` is True when the greedy
-    policy reached `target_return` over `eval_episodes` fresh episodes, at env step
-    `solved_at_step`; `eval_returns` lists the greedy mean of every check made, and `updates`
-    counts gradient steps. `policy` maps float32 observations `(n, 4)` to logits `(n, 2)`.
+    `policy` maps float32 observations `(n, 4)` to logits `(n, 2)`. `episode_returns[k]` is
+    the return of the k-th training episode to end and `episode_end_steps[k]` (non-decreasing)
+    the training env steps counted when it ended. `env_steps` counts every training
+    environment step; evaluation steps are not counted, but their CPU time is part of
+    `cpu_seconds` (process time) and `wall_seconds`. `solved` is True when the greedy policy
+    reached `target_return` over `eval_episodes` fresh episodes, at env step `solved_at_step`;
+    `eval_returns` lists the greedy mean of every check made, `updates` the gradient steps.
     """
 
     policy: nn.Module
@@ -373,8 +373,9 @@ def reinforce(
             result.env_steps += steps * num_envs
             bar.update(steps * num_envs)
             lengths = alive.sum(axis=0)
-            result.episode_returns += rewards.sum(axis=0).tolist()
-            result.episode_end_steps += (start + lengths * num_envs).tolist()
+            ended = np.argsort(lengths, kind="stable")  # record episodes in the order they ended
+            result.episode_returns += rewards.sum(axis=0)[ended].tolist()
+            result.episode_end_steps += (start + lengths[ended] * num_envs).tolist()
 
             returns = discounted_returns(rewards, gamma)
             if baseline == "batch-mean":

@@ -272,7 +272,7 @@ def test_train_result_bookkeeping(fast_run):
     r = fast_run
     assert r.env_steps >= 30_000
     assert len(r.episode_returns) == len(r.episode_end_steps) == 32 * r.updates
-    assert np.all(np.diff(r.episode_end_steps[::32]) > 0)
+    assert np.all(np.diff(r.episode_end_steps) >= 0)  # in the order the episodes ended
     assert max(r.episode_end_steps) <= r.env_steps
     # every step earns +1, so the returns cannot add up to more than the steps taken
     assert sum(r.episode_returns) <= r.env_steps
