@@ -662,6 +662,29 @@ def learning_curve(
     }
 
 
+# the sensitivity experiment: each of MR's parameters varied alone, around the paper's values
+SENSITIVITY = {"gamma": (0.5, 0.9, 0.99), "explore": (0.05, 0.2, 0.5)}
+
+
+def sensitivity(
+    *, steps: int, seed: int, draw_prob: float = 0.1, progress=None
+) -> dict[str, dict[str, float]]:
+    """MR trained once per value in `SENSITIVITY` (the other parameters at the paper's values,
+    the same `seed` for every run) and evaluated exactly at the end. Returns
+    {"gamma=0.5": {"vs_random": %, "worst_case": %}, ...}. `progress`: optional loop wrapper."""
+    variants = [(name, value) for name, values in SENSITIVITY.items() for value in values]
+    results = {}
+    for name, value in progress(variants) if progress else variants:
+        curve = learning_curve(
+            "MR", steps=steps, checkpoints=1, seed=seed, draw_prob=draw_prob, **{name: value}
+        )
+        results[f"{name}={value}"] = {
+            "vs_random": float(curve["vs_random"][-1]),
+            "worst_case": float(curve["worst_case"][-1]),
+        }
+    return results
+
+
 def evaluate(
     player: Player,
     *,

@@ -240,6 +240,16 @@ def test_learner_on_side_b_uses_absolute_directions():
     assert marl.play_match(marl.RandomPlayer(), q_b, steps=20_000, seed=0).percent_won < 10
 
 
+def test_sensitivity_varies_one_parameter_at_a_time():
+    results = marl.sensitivity(steps=3000, seed=4)
+    assert list(results) == [
+        f"{name}={value}" for name, values in marl.SENSITIVITY.items() for value in values
+    ]
+    # gamma=0.9 and explore=0.2 are both the paper's setting, trained from the same seed
+    assert results["gamma=0.9"] == results["explore=0.2"]
+    assert results["gamma=0.5"] != results["gamma=0.9"]
+
+
 def test_bad_inputs_name_the_argument():
     good = np.full((800, 5), 0.2)
     with pytest.raises(ValueError, match="policy"):

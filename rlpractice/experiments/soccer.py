@@ -85,18 +85,7 @@ def run(out_dir: Path, seed: int) -> dict:
     save_figure(fig, out_dir / "learning_curves.png")
     plt.close(fig)
 
-    sensitivity = {}
-    for name, kwargs in {
-        "gamma": [{"gamma": g} for g in (0.5, 0.9, 0.99)],
-        "explore": [{"explore": e} for e in (0.05, 0.2, 0.5)],
-    }.items():
-        for kw in kwargs:
-            curve = marl.learning_curve("MR", steps=steps, checkpoints=1, seed=seeds[0], **kw)
-            sensitivity[f"{name}={kw[name]}"] = {
-                "vs_random": float(curve["vs_random"][-1]),
-                "worst_case": float(curve["worst_case"][-1]),
-            }
-    metrics["sensitivity_MR"] = sensitivity
+    metrics["sensitivity_MR"] = marl.sensitivity(steps=steps, seed=seeds[0])
 
     fig, axes = plt.subplots(1, 2, figsize=(8.5, 3.4))
     soccer.draw_board(soccer.START_STATES[0], ax=axes[0], title="start (A has the ball)")
