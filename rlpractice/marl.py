@@ -400,7 +400,8 @@ def train(
 @dataclass(frozen=True)
 class MatchResult:
     """Littman's test from A's side: `wins`, `losses`, `draws`, `games` ended by a goal
-    (wins + losses) within `steps` steps, and `percent_won` = 100 wins / games."""
+    (wins + losses) within `steps` steps, and `percent_won` = 100 wins / games (nan when no
+    game ended with a goal)."""
 
     steps: int
     wins: int
