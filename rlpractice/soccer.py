@@ -295,7 +295,8 @@ class LittmanSoccer(ParallelEnv):
         if start is None:
             self.state_index = START_STATES[int(self._rng.integers(2))]
         else:
-            if not isinstance(start, (int, np.integer)) or not 0 <= start < N_STATES:
+            is_int = isinstance(start, (int, np.integer)) and not isinstance(start, bool)
+            if not (is_int and 0 <= start < N_STATES):
                 raise ValueError(f"options['state'] must be a state index in 0..799, got {start!r}")
             if not VALID[start]:
                 raise ValueError(f"options['state']={start} puts both players on one square")

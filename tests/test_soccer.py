@@ -220,8 +220,9 @@ def test_bad_inputs_name_the_argument():
         move_rules(s, True, 0, True)
     with pytest.raises(ValueError, match="actions"):
         env.step({"A": 0})
-    with pytest.raises(ValueError, match="state"):
-        env.reset(options={"state": 800})
+    for bad_state in (800, 12.0, True):
+        with pytest.raises(ValueError, match="state"):
+            env.reset(options={"state": bad_state})
     with pytest.raises(ValueError, match="state"):
         env.reset(options={"state": 0})  # both players on cell 0
     with pytest.raises(ValueError, match="draw_prob"):
