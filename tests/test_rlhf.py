@@ -8,6 +8,7 @@ which runs the chapter's experiment at the tiny budget.
 
 import dataclasses
 import json
+import os
 import urllib.error
 import urllib.request
 
@@ -104,6 +105,7 @@ def test_interrupted_build_leaves_no_folder(tmp_path, monkeypatch):
 
 
 def test_half_written_cache_is_rebuilt(tmp_path, monkeypatch):
+    monkeypatch.delenv("HF_HUB_OFFLINE", raising=False)
     path = profiles_mod.tiny_path(tmp_path)
     (path / "policy").mkdir(parents=True)  # weights may exist, the final marker does not
     calls = []
@@ -116,6 +118,8 @@ def test_half_written_cache_is_rebuilt(tmp_path, monkeypatch):
     with pytest.raises(RuntimeError, match="stop after"):
         load_profile("tiny", cache_dir=tmp_path)
     assert calls == [path] and not path.exists()
+    # The tiny profile reads local folders only; it leaves the process's hub settings alone.
+    assert "HF_HUB_OFFLINE" not in os.environ
 
 
 def test_cache_dir_comes_from_argument_then_environment(tmp_path, monkeypatch):
@@ -233,6 +237,12 @@ def test_full_profile_code_path_with_the_hub_mocked(profile, monkeypatch):
     assert full.reward.index == full.classifier.config.label2id["POSITIVE"]
     pairs = full.pairs(5, 0, "train")
     assert len(pairs) == 5 and all(set(p) == {"chosen", "rejected"} for p in pairs)
+    # IMDB label 1 (positive) is preferred to label 0.
+    by_label = {
+        y: {t[:400] for t, yy in zip(imdb["text"], imdb["label"], strict=True) if yy == y}
+        for y in (0, 1)
+    }
+    assert all(p["chosen"] in by_label[1] and p["rejected"] in by_label[0] for p in pairs)
     result = finetune(full, algorithm="grpo", steps=1, seed=0, **QUICK)
     assert len(result.history) == 1
     assert set(evaluate(full, result.model, n=4, seed=0)) == {
@@ -243,6 +253,7 @@ def test_full_profile_code_path_with_the_hub_mocked(profile, monkeypatch):
     }
     rm = train_reward_model(full, steps=2, n_pairs=16, n_test_pairs=8, batch_size=8)
     assert 0.0 <= rm.accuracy <= 1.0
+    assert len(rm.history) == 2 and all(np.isfinite(h["loss"]) for h in rm.history)
 
 
 # ------------------------------------------------------------------------------------ rewards
@@ -270,6 +281,8 @@ def test_classifier_reward_rejects_unknown_labels(profile):
         ClassifierReward(profile.classifier, profile.classifier_tokenizer, label="SARCASTIC")
     with pytest.raises(ValueError, match="label index"):
         ClassifierReward(profile.classifier, profile.classifier_tokenizer, label=2)
+    with pytest.raises(ValueError, match="batch_size"):
+        ClassifierReward(profile.classifier, profile.classifier_tokenizer, batch_size=0)
 
 
 def test_reward_model_from_preferences_ranks_held_out_pairs(profile):
@@ -280,8 +293,19 @@ def test_reward_model_from_preferences_ranks_held_out_pairs(profile):
         ["I saw this film. The acting was superb.", "I saw this film. The acting was awful."]
     )
     assert good > bad
+    # TRL's RewardTrainer appends EOS to every text, so the reward model is scored the same way.
+    text = "I saw this film. The acting was superb."
+    plain = ClassifierReward(rm.model, profile.tokenizer, label=0)
+    assert rm.reward.score([text]) == pytest.approx(
+        plain.score([text + profile.tokenizer.eos_token])
+    )
+    assert rm.reward.score([text]) != pytest.approx(plain.score([text]))
     with pytest.raises(ValueError, match="steps"):
         train_reward_model(profile, steps=0)
+    with pytest.raises(ValueError, match="n_test_pairs"):
+        train_reward_model(profile, n_test_pairs=0)
+    with pytest.raises(ValueError, match="learning_rate"):
+        train_reward_model(profile, learning_rate=-1e-3)
 
 
 # ----------------------------------------------------------------------------------- judging
@@ -367,6 +391,10 @@ def test_length_control_penalises_short_responses(profile):
     ]
     result = finetune(profile, algorithm="rloo", steps=1, seed=0, min_length=12, **QUICK)
     assert len(result.history) == 1
+    # The first step samples the same responses either way; the penalty lowers their reward.
+    plain = finetune(profile, algorithm="rloo", steps=1, seed=0, **QUICK)
+    assert result.history[0]["length"] == plain.history[0]["length"]
+    assert result.history[0]["reward"] < plain.history[0]["reward"]
 
 
 class StopAt(TrainerCallback):
@@ -402,6 +430,12 @@ def test_bad_inputs_raise_value_errors_naming_the_argument(profile):
         finetune(profile, steps=0)
     with pytest.raises(ValueError, match="steps"):
         finetune(profile, steps=2.5)
+    with pytest.raises(ValueError, match="steps"):
+        finetune(profile, steps=True)
+    with pytest.raises(ValueError, match="seed"):
+        finetune(profile, steps=1, seed=-1)
+    with pytest.raises(ValueError, match="max_new_tokens"):
+        finetune(profile, steps=1, max_new_tokens=0)
     with pytest.raises(ValueError, match="num_generations"):
         finetune(profile, steps=1, batch_size=10, num_generations=4)
     with pytest.raises(ValueError, match="num_generations"):

@@ -37,8 +37,9 @@ class Samples:
 
 def check_prompts(tokenizer, prompts: list[str], max_new_tokens: int, context: int) -> None:
     """ValueError naming `prompts` if a prompt plus `max_new_tokens` exceeds the context."""
-    if max_new_tokens <= 0:
-        raise ValueError(f"max_new_tokens must be positive, got {max_new_tokens}")
+    from rlpractice.rlhf._checks import check_int
+
+    check_int("max_new_tokens", max_new_tokens)
     lengths = [len(x) for x in tokenizer(list(prompts), add_special_tokens=False)["input_ids"]]
     longest = max(lengths, default=0)
     if longest + max_new_tokens > context:
@@ -154,8 +155,9 @@ def vader_scores(texts: list[str]) -> np.ndarray:
 
 
 def _eval_prompts(profile, n: int, seed: int) -> list[str]:
-    if not isinstance(n, int) or n <= 0:
-        raise ValueError(f"n must be a positive integer, got {n!r}")
+    from rlpractice.rlhf._checks import check_int
+
+    check_int("n", n)
     pool = profile.test_prompts["prompt"]
     rng = make_rng(seed)
     return [pool[i] for i in rng.choice(len(pool), size=min(n, len(pool)), replace=False)]

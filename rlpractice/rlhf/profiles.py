@@ -93,19 +93,21 @@ class Profile:
         return int(getattr(config, "n_positions", None) or config.max_position_embeddings)
 
 
-def _set_quiet_defaults() -> None:
-    # Telemetry and progress noise off; one torch thread, which measured faster than two here.
-    os.environ.setdefault("HF_HUB_DISABLE_TELEMETRY", "1")
-    os.environ.setdefault("TOKENIZERS_PARALLELISM", "false")
+def _set_quiet_defaults(profile: str) -> None:
+    # Load reports, weight-loading bars and dataset-map bars drown the lesson; our own bars stay.
+    # (Telemetry and tokenizer-thread settings are made when `rlpractice.rlhf` is imported.)
     import datasets
-    import torch
     import transformers
 
-    torch.set_num_threads(int(os.environ.get("RLPRACTICE_TORCH_THREADS", "1")))
-    # Load reports, weight-loading bars and dataset-map bars drown the lesson; our own bars stay.
     transformers.logging.set_verbosity_error()
     transformers.utils.logging.disable_progress_bar()
     datasets.disable_progress_bars()
+    if profile == "tiny":
+        import torch
+
+        # One thread measured faster than two for the 0.4M-parameter model (thread overhead
+        # exceeds the work per op); the book's models on a CPU are left to torch's default.
+        torch.set_num_threads(int(os.environ.get("RLPRACTICE_TORCH_THREADS", "1")))
 
 
 def cache_root(cache_dir: str | Path | None = None) -> Path:
@@ -173,14 +175,15 @@ def load_profile(
     """Load (building on first use) the `tiny` or `full` profile; `auto` picks one.
 
     `seed` seeds the tiny build (corpus, pretraining, classifier); the same seed gives the same
-    models. `cache_dir` overrides the cache folder (see `cache_root`). Choosing `tiny` sets
-    `HF_HUB_OFFLINE=1` for the process (unless already set), so nothing waits on the network.
+    models. `cache_dir` overrides the cache folder (see `cache_root`). The tiny profile reads only
+    local folders, so it never waits on the network whatever `HF_HUB_OFFLINE` says.
+
+    Process-wide settings, made on purpose for a notebook: transformers' and datasets' logging and
+    progress bars are quieted, and the tiny profile sets torch to one thread
+    (`RLPRACTICE_TORCH_THREADS` overrides), which measured faster for its small model.
     """
     chosen = resolve_profile(name)
-    if chosen == "tiny":
-        # Nothing in the tiny profile needs the network: say so before transformers is imported.
-        os.environ.setdefault("HF_HUB_OFFLINE", "1")
-    _set_quiet_defaults()
+    _set_quiet_defaults(chosen)
     if chosen == "tiny":
         return _load_tiny(tiny_path(cache_dir, seed), seed)
     return _load_full(seed)

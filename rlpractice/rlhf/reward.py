@@ -26,22 +26,37 @@ class ClassifierReward:
     """Reward function: the logit of one label of a sequence classifier on prompt + completion.
 
     `label` is a label name looked up in `model.config.label2id` ("POSITIVE") or an index. A
-    one-output reward model uses index 0. Called as TRL calls reward functions, with extra keyword
-    arguments it ignores; returns one float per completion.
+    one-output reward model uses index 0. `append_eos` adds the tokenizer's EOS to each text
+    before scoring, as TRL's `RewardTrainer` does to every chosen/rejected text: a reward model
+    trained that way reads its score at the EOS, so it must be scored the same way. Called as TRL
+    calls reward functions, with extra keyword arguments it ignores; returns one float per
+    completion.
     """
 
-    def __init__(self, model, tokenizer, *, label: str | int = "POSITIVE", batch_size: int = 64):
+    def __init__(
+        self,
+        model,
+        tokenizer,
+        *,
+        label: str | int = "POSITIVE",
+        batch_size: int = 64,
+        append_eos: bool = False,
+    ):
+        from rlpractice.rlhf._checks import check_int
+
         self.model = model
         self.tokenizer = tokenizer
-        self.batch_size = batch_size
+        self.batch_size = check_int("batch_size", batch_size)
+        self.suffix = tokenizer.eos_token if append_eos else ""
         if isinstance(label, str):
             label2id = {k.upper(): v for k, v in (model.config.label2id or {}).items()}
             if label.upper() not in label2id:
                 raise ValueError(f"label {label!r} not in the classifier's labels {list(label2id)}")
             self.index = int(label2id[label.upper()])
         else:
-            if not 0 <= label < model.config.num_labels:
-                raise ValueError(f"label index {label} out of range for {model.config.num_labels}")
+            if isinstance(label, bool) or not 0 <= label < model.config.num_labels:
+                n = model.config.num_labels
+                raise ValueError(f"label index {label!r} out of range for {n} labels")
             self.index = int(label)
         self.__name__ = f"logit_{label}".lower()  # TRL logs each reward under its function's name
 
@@ -54,7 +69,7 @@ class ClassifierReward:
         device = next(self.model.parameters()).device
         for start in range(0, len(texts), self.batch_size):
             enc = self.tokenizer(
-                texts[start : start + self.batch_size],
+                [t + self.suffix for t in texts[start : start + self.batch_size]],
                 padding=True,
                 truncation=True,
                 max_length=_max_length(self.model, self.tokenizer),
@@ -190,10 +205,16 @@ def train_reward_model(
     from trl import RewardConfig, RewardTrainer
 
     from rlpractice.nb import progress
+    from rlpractice.rlhf._checks import check_int, check_positive
 
-    for name, value in {"steps": steps, "n_pairs": n_pairs, "batch_size": batch_size}.items():
-        if not isinstance(value, int) or value <= 0:
-            raise ValueError(f"{name} must be a positive integer, got {value!r}")
+    for name, value in {
+        "steps": steps,
+        "n_pairs": n_pairs,
+        "n_test_pairs": n_test_pairs,
+        "batch_size": batch_size,
+    }.items():
+        check_int(name, value)
+    check_positive("learning_rate", learning_rate)
     train_pairs = profile.pairs(n_pairs, seed, "train")
     test_pairs = profile.pairs(n_test_pairs, seed, "test")
     dataset = datasets.Dataset.from_dict(
@@ -240,7 +261,7 @@ def train_reward_model(
         trainer.train()
         bar.close()
     model = trainer.model.eval()
-    reward = ClassifierReward(model, profile.tokenizer, label=0)
+    reward = ClassifierReward(model, profile.tokenizer, label=0, append_eos=True)
     reward.__name__ = "reward_model"
     return RewardModelResult(
         model=model,

@@ -56,12 +56,6 @@ class RLHFResult:
         return pd.DataFrame(self.history).set_index("step")
 
 
-def _positive_int(name: str, value: Any) -> int:
-    if isinstance(value, bool) or not isinstance(value, int) or value <= 0:
-        raise ValueError(f"{name} must be a positive integer, got {value!r}")
-    return value
-
-
 def _make_callbacks(history: list[dict], steps: int, show_progress: bool):
     from transformers import TrainerCallback
 
@@ -134,27 +128,22 @@ def finetune(
     the latest in `output_dir`) continues an interrupted run with the same arguments.
     `report_to="wandb"` turns on optional logging; off by default.
     """
+    from rlpractice.rlhf._checks import check_int, check_positive
     from rlpractice.rlhf.judge import check_prompts
     from rlpractice.rlhf.reward import ShortResponsePenalty
 
     if algorithm not in ALGORITHMS:
         raise ValueError(f"algorithm must be one of {', '.join(ALGORITHMS)}, got {algorithm!r}")
-    _positive_int("steps", steps)
-    _positive_int("batch_size", batch_size)
-    if (
-        isinstance(num_generations, bool)
-        or not isinstance(num_generations, int)
-        or num_generations < 2
-    ):
-        raise ValueError(f"num_generations must be an integer >= 2, got {num_generations!r}")
+    check_int("steps", steps)
+    check_int("batch_size", batch_size)
+    check_int("num_generations", num_generations, minimum=2)
     if batch_size % num_generations:
         raise ValueError(
             f"batch_size ({batch_size}) must be divisible by num_generations ({num_generations})"
         )
     if not beta >= 0:
         raise ValueError(f"beta must be >= 0, got {beta}")
-    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
-        raise ValueError(f"seed must be a non-negative integer, got {seed!r}")
+    check_int("seed", seed, minimum=0)
     if resume_from_checkpoint and output_dir is None:
         raise ValueError("resume_from_checkpoint needs the output_dir of the interrupted run")
     max_new_tokens = profile.max_new_tokens if max_new_tokens is None else max_new_tokens
@@ -163,8 +152,7 @@ def finetune(
     )
     if learning_rate is None:
         learning_rate = profile.learning_rate * (10 if lora else 1)
-    if not learning_rate > 0:
-        raise ValueError(f"learning_rate must be positive, got {learning_rate}")
+    check_positive("learning_rate", learning_rate)
 
     reward_funcs = list(reward) if isinstance(reward, (list, tuple)) else [reward or profile.reward]
     if min_length > 0:
