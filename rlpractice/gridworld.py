@@ -214,6 +214,11 @@ def sample_trajectories(
     if horizon < 0 or n < 1:
         raise ValueError(f"horizon must be >= 0 and n >= 1, got horizon={horizon}, n={n}")
     if policy.shape == (n_states,):
+        # -1 would silently index the last action
+        if not np.issubdtype(policy.dtype, np.integer) or not (
+            0 <= policy.min() and policy.max() < n_actions
+        ):
+            raise ValueError(f"policy must hold actions in [0, {n_actions}), got {policy!r}")
         policy = np.eye(n_actions)[policy]
     if policy.shape == (n_states, n_actions):
         policy = np.broadcast_to(policy, (max(horizon, 1), n_states, n_actions))
@@ -221,6 +226,8 @@ def sample_trajectories(
         raise ValueError(f"policy has shape {policy.shape}, which does not fit P {P.shape}")
     states = np.empty((n, horizon + 1), dtype=np.int64)
     if np.ndim(start) == 0:
+        if not 0 <= int(start) < n_states:
+            raise ValueError(f"start must lie in [0, {n_states}), got {start!r}")
         states[:, 0] = int(start)
     else:
         states[:, 0] = rng.choice(n_states, size=n, p=np.asarray(start, dtype=float))
@@ -306,6 +313,14 @@ class GridWorldEnv(gym.Env):
     2 left, 3 right}. The reward on a step is `reward[s_next]` (default 1 at the goal); the
     episode terminates on reaching an absorbing goal (truncation is left to the TimeLimit that
     the registered id adds).
+
+    The planners in `rlpractice.irl` instead credit R(s_t) for the state occupied at every step,
+    with the absorbing goal paying R(goal) forever. Until an absorbing state is reached their
+    return is R(s_0) + gamma * (this env's return), so both rank policies alike; at the goal the
+    env pays its reward once and stops. For a reward that is positive at the goal and zero
+    elsewhere (the default, and every true reward in the chapter) both give the same optimal
+    policy (reach the goal as early as possible); for other rewards they may not, and the
+    chapter's results all come from the planners, not from this env.
     """
 
     metadata = {"render_modes": ["ansi"], "render_fps": 4}

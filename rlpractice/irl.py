@@ -235,7 +235,9 @@ def soft_backward_pass(
     time-indexed policy pi_t(a|s) = exp(Q_t - V_t), shape (H, n_states, n_actions).
     """
     Ps = P if sp.issparse(P) else _stacked(check_transitions(P))
-    V, policy = _soft_backward(Ps, np.asarray(reward, dtype=float), horizon)
+    if isinstance(horizon, bool) or not isinstance(horizon, (int, np.integer)) or horizon < 1:
+        raise ValueError(f"horizon must be an integer >= 1, got {horizon!r}")
+    V, policy = _soft_backward(Ps, _check_reward(reward, Ps.shape[1]), int(horizon))
     return V, policy.transpose(0, 2, 1)
 
 
@@ -247,8 +249,15 @@ def expected_visitation(
     stochastic dynamics: every successor gets its probability, not only the likeliest one).
     Returns d (H + 1, n_states); its sum over t is the expected visitation count."""
     Ps = P if sp.issparse(P) else _stacked(check_transitions(P))
+    n_states = Ps.shape[1]
+    policy = np.asarray(policy, dtype=float)
+    if policy.ndim != 3 or policy.shape[1:] != (n_states, Ps.shape[0] // n_states):
+        raise ValueError(f"policy must have shape (H, {n_states}, n_actions), got {policy.shape}")
+    start_dist = np.asarray(start_dist, dtype=float)
+    if start_dist.shape != (n_states,) or not np.isclose(start_dist.sum(), 1.0):
+        raise ValueError(f"start_dist must be a distribution of shape ({n_states},)")
     # the stacked rows are a * n_states + s, so the policy goes in action-major
-    return _forward(Ps.T.tocsr(), np.asarray(policy).transpose(0, 2, 1), start_dist)
+    return _forward(Ps.T.tocsr(), policy.transpose(0, 2, 1), start_dist)
 
 
 def _demo_array(P: np.ndarray, demos, horizon: int | None) -> np.ndarray:

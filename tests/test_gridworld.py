@@ -139,6 +139,13 @@ def test_sampled_transitions_follow_P():
     freq = np.bincount(paths[:, 1], minlength=9) / len(paths)
     np.testing.assert_allclose(freq, world.P[RIGHT, 4], atol=0.015)
     assert (paths[:, 0] == 4).all()
+    # -1 ("unknown") would otherwise index the last action silently
+    with pytest.raises(ValueError, match="policy"):
+        sample_trajectories(world.P, np.full(9, -1), 4, 1, 5, rng=0)
+    with pytest.raises(ValueError, match="policy"):
+        sample_trajectories(world.P, np.full(9, 4), 4, 1, 5, rng=0)
+    with pytest.raises(ValueError, match="start"):
+        sample_trajectories(world.P, np.full(9, RIGHT), 9, 1, 5, rng=0)
 
 
 def test_gymnasium_env():

@@ -95,18 +95,43 @@ def test_soft_value_gradient_is_the_visitation():
     np.testing.assert_allclose(numeric, D, atol=1e-4)
 
 
-def test_compiled_passes_agree_with_numpy():
-    world = GridWorld(5, slip=0.3)
+def dense_mdp(n_states: int = 6, n_actions: int = 3, seed: int = 4) -> np.ndarray:
+    """A random MDP where every action can reach every state (no grid structure at all)."""
+    return np.random.default_rng(seed).dirichlet(np.ones(n_states), size=(n_actions, n_states))
+
+
+@pytest.mark.parametrize("mdp", ["slippery grid", "chain", "dense"])
+def test_compiled_passes_agree_with_numpy(mdp):
+    # maxent_irl runs the compiled copy; the numpy passes are the readable reference
+    P = {"slippery grid": GridWorld(5, slip=0.3).P, "chain": chain(4), "dense": dense_mdp()}[mdp]
+    n = P.shape[1]
     rng = np.random.default_rng(3)
-    R, start = rng.normal(size=25), rng.dirichlet(np.ones(25))
-    successors, probs = irl._successor_table(world.P)
-    assert successors.shape == (25, 4)  # four moves: neighbours, or the cell itself at a wall
+    R, start = rng.normal(size=n), rng.dirichlet(np.ones(n))
+    start[0] = 0.0  # the compiled forward pass skips states without mass
+    start /= start.sum()
+    successors, probs = irl._successor_table(P)
+    if mdp == "slippery grid":
+        assert successors.shape == (25, 4)  # four moves: neighbours, or the cell itself at a wall
     V, policy, D = irl._soft_passes_compiled(successors, probs, R, start, 7)
-    V_ref, policy_ref = irl.soft_backward_pass(world.P, R, 7)
+    V_ref, policy_ref = irl.soft_backward_pass(P, R, 7)
     np.testing.assert_allclose(V, V_ref, atol=1e-12)
     np.testing.assert_allclose(policy.transpose(0, 2, 1), policy_ref, atol=1e-12)
-    D_ref = irl.expected_visitation(world.P, policy_ref, start).sum(axis=0)
+    D_ref = irl.expected_visitation(P, policy_ref, start).sum(axis=0)
     np.testing.assert_allclose(D, D_ref, atol=1e-12)
+    np.testing.assert_allclose(D.sum(), 8)  # H + 1 steps of one unit of mass
+
+
+def test_passes_reject_bad_input():
+    world = GridWorld(3)
+    with pytest.raises(ValueError, match="horizon"):
+        irl.soft_backward_pass(world.P, np.zeros(9), 0)
+    with pytest.raises(ValueError, match="reward"):
+        irl.soft_backward_pass(world.P, np.zeros(8), 2)
+    _, policy = irl.soft_backward_pass(world.P, np.zeros(9), 2)
+    with pytest.raises(ValueError, match="start_dist"):
+        irl.expected_visitation(world.P, policy, np.ones(9))
+    with pytest.raises(ValueError, match="policy"):
+        irl.expected_visitation(world.P, policy[:, :4], np.eye(9)[0])
 
 
 @pytest.fixture(scope="module")
@@ -233,6 +258,12 @@ def test_policy_from_demos_and_partial_lp():
     assert policy[3] == -1 and policy[24] == -1  # never visited / never left
     reward = irl.lp_irl(world.P, policy, gamma=0.9, l1=0.1)
     assert irl.certifies_optimal(world.P, policy, reward, 0.9)
+    # a zero reward also certifies (all margins 0); the LP's reward must beat every other action
+    # by a positive total margin, the objective it maximises
+    margins = irl.theorem3_margins(world.P, policy, reward, 0.9)
+    known = np.flatnonzero(policy >= 0)
+    margins[known, policy[known]] = np.inf
+    assert margins[known].min(axis=1).sum() > 0.1
     assert np.isnan(irl.theorem3_margins(world.P, policy, reward, 0.9)[3]).all()
 
 
