@@ -252,6 +252,8 @@ def noisy_expert_demos(
     a uniformly random action; the world's own slip then applies. Each demonstration runs from
     `world.start` until it reaches the goal or `max_steps` (default 4 * size) moves.
     """
+    if n < 1:
+        raise ValueError(f"n must be >= 1, got {n!r}")
     if not 0.0 <= noise_prob <= 1.0:
         raise ValueError(f"noise_prob must lie in [0, 1], got {noise_prob!r}")
     max_steps = 4 * world.size if max_steps is None else max_steps

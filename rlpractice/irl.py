@@ -480,6 +480,8 @@ def expected_value_difference(
     true_reward = _check_reward(true_reward, n_states, "true_reward")
     learned_reward = _check_reward(learned_reward, n_states, "learned_reward")
     if np.ndim(start_dist) == 0:
+        if not 0 <= int(start_dist) < n_states:
+            raise ValueError(f"start_dist must be a state in [0, {n_states}), got {start_dist!r}")
         start_dist = np.eye(n_states)[int(start_dist)]
     start_dist = np.asarray(start_dist, dtype=float)
     if start_dist.shape != (n_states,) or not np.isclose(start_dist.sum(), 1.0):

@@ -120,6 +120,8 @@ def test_noisy_expert():
     assert max(len(d) for d in noisy) > 9  # random moves make detours
     with pytest.raises(ValueError, match="noise_prob"):
         noisy_expert_demos(world, 1, noise_prob=2.0)
+    with pytest.raises(ValueError, match="n must"):
+        noisy_expert_demos(world, 0)
 
 
 def test_book_demos():

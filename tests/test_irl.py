@@ -187,6 +187,8 @@ def test_evd_of_true_and_zero_rewards():
         irl.expected_value_difference(world.P, R, np.zeros(3), gamma=0.9, start_dist=0)
     with pytest.raises(ValueError, match="gamma"):
         irl.expected_value_difference(world.P, R, R, gamma=1.0, start_dist=0)
+    with pytest.raises(ValueError, match="start_dist"):
+        irl.expected_value_difference(world.P, R, R, gamma=0.9, start_dist=16)
 
 
 def ng_russell_world():
