@@ -330,6 +330,12 @@ def reinforce(
         raise ValueError(f"num_envs must be >= 1, got {num_envs}")
     if baseline not in BASELINES:
         raise ValueError(f"baseline must be one of {BASELINES}, got {baseline!r}")
+    if baseline == "batch-mean" and num_envs < 2:
+        # with one episode the per-step batch mean is the return itself: every advantage is 0
+        raise ValueError(
+            'baseline="batch-mean" needs num_envs >= 2 (one episode is its own mean, so every'
+            " advantage would be 0); use baseline=None for the one-episode textbook variant"
+        )
     if lr <= 0:
         raise ValueError(f"lr must be > 0, got {lr}")
     if not 0.0 <= gamma <= 1.0:
@@ -342,7 +348,7 @@ def reinforce(
         raise ValueError(f"eval_fraction must be in [0, 1], got {eval_fraction}")
     if target_return is not None and not np.isfinite(target_return):
         raise ValueError(f"target_return must be a finite number or None, got {target_return}")
-    if hidden < 1:
+    if hidden < 1:  # checked before torch's thread count changes, so an error leaves it alone
         raise ValueError(f"hidden must be >= 1, got {hidden}")
     _check_std(obs_noise_std, "obs_noise_std")
     _check_env(env_id)

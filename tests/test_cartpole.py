@@ -276,6 +276,14 @@ def test_train_result_bookkeeping(fast_run):
     assert max(r.episode_end_steps) <= r.env_steps
     # every step earns +1, so the returns cannot add up to more than the steps taken
     assert sum(r.episode_returns) <= r.env_steps
+    # exact accounting: each update plays its 32 episodes side by side until the longest ends
+    # (its return, +1 a step), and every copy is stepped that often, ended or not
+    batches = np.array(r.episode_returns).reshape(r.updates, 32)
+    np.testing.assert_array_equal(batches, np.sort(batches, axis=1))  # recorded in end order
+    assert r.env_steps == 32 * batches.max(axis=1).sum()
+    starts = np.concatenate([[0], np.cumsum(32 * batches.max(axis=1))[:-1]])
+    ends = np.array(r.episode_end_steps).reshape(r.updates, 32)
+    np.testing.assert_array_equal(ends, starts[:, None] + 32 * batches)
     assert all(1 <= g <= 500 for g in r.episode_returns)
     assert not r.solved and r.cpu_seconds > 0 and r.wall_seconds > 0
 
@@ -332,6 +340,8 @@ def test_training_leaves_global_state_alone():
         ({"obs_noise_std": -0.1}, "obs_noise_std"),
         ({"num_envs": 0}, "num_envs"),
         ({"baseline": "critic"}, "baseline"),
+        ({"num_envs": 1, "baseline": "batch-mean"}, "num_envs >= 2"),
+        ({"target_return": float("inf")}, "target_return"),
         ({"max_env_steps": 0}, "max_env_steps"),
         ({"lr": 0.0}, "lr"),
         ({"hidden": 0}, "hidden"),
