@@ -55,7 +55,8 @@ def run_ppo(seed: int, noise: float, max_steps: int = PPO_MAX_STEPS) -> dict:
     from stable_baselines3.common.monitor import Monitor
     from stable_baselines3.common.vec_env import DummyVecEnv
 
-    env_seed, noise_seed, eval_seed = spawn_seeds(seed, 3)
+    # PPO(seed=seed) seeds the vector env itself (SB3's set_random_seed calls env.seed)
+    _, noise_seed, eval_seed = spawn_seeds(seed, 3)
 
     def make(i: int):
         def thunk():
@@ -65,7 +66,6 @@ def run_ppo(seed: int, noise: float, max_steps: int = PPO_MAX_STEPS) -> dict:
         return thunk
 
     venv = DummyVecEnv([make(i) for i in range(8)])
-    venv.seed(env_seed)
     eval_envs = cartpole._make_envs(cartpole.ENV_ID, EVAL_EPISODES, noise, noise_seed + 100, "auto")
     eval_rng = np.random.default_rng(eval_seed)
 
@@ -76,15 +76,15 @@ def run_ppo(seed: int, noise: float, max_steps: int = PPO_MAX_STEPS) -> dict:
         solved = False
         last_check = -EVAL_INTERVAL
 
-        def _on_step(self) -> bool:
+        def _on_step(self) -> bool:  # after each vector step of the 8 training envs
             infos = self.model.ep_info_buffer
             if not any(self.locals["dones"]) or len(infos) < 10:
                 return True
-            if self.num_timesteps - SolvedCheck.last_check < EVAL_INTERVAL:
+            if self.num_timesteps - self.last_check < EVAL_INTERVAL:
                 return True
             if np.mean([info["r"] for info in list(infos)[-10:]]) < EVAL_FRACTION * TARGET:
                 return True
-            SolvedCheck.last_check = self.num_timesteps
+            self.last_check = self.num_timesteps
 
             def act(obs):
                 return self.model.predict(obs, deterministic=True)[0]
@@ -95,10 +95,10 @@ def run_ppo(seed: int, noise: float, max_steps: int = PPO_MAX_STEPS) -> dict:
                 seed=int(eval_rng.integers(2**31)),
                 target_total=TARGET * EVAL_EPISODES,
             )
-            SolvedCheck.solved = rewards.sum(axis=0).mean() >= TARGET
-            return not SolvedCheck.solved
+            self.solved = bool(rewards.sum(axis=0).mean() >= TARGET)
+            return not self.solved
 
-    SolvedCheck.solved, SolvedCheck.last_check = False, -EVAL_INTERVAL
+    check = SolvedCheck()
     cpu0 = time.process_time()
     model = PPO(
         "MlpPolicy",
@@ -115,11 +115,11 @@ def run_ppo(seed: int, noise: float, max_steps: int = PPO_MAX_STEPS) -> dict:
         device="cpu",
         verbose=0,
     )
-    model.learn(total_timesteps=max_steps, callback=SolvedCheck())
+    model.learn(total_timesteps=max_steps, callback=check)
     cpu = time.process_time() - cpu0
     venv.close()
     eval_envs.close()
-    return {"solved": bool(SolvedCheck.solved), "steps": int(model.num_timesteps), "cpu": cpu}
+    return {"solved": check.solved, "steps": int(model.num_timesteps), "cpu": cpu}
 
 
 METHODS = {
