@@ -76,8 +76,7 @@ def test_visitation_matches_brute_force_on_a_slippery_grid():
     start = np.array([0.5, 0.25, 0.25, 0.0])
     d = irl.expected_visitation(world.P, policy, start)
     np.testing.assert_allclose(d, brute_force_visitation(world.P, policy, start), atol=1e-12)
-    # the argmax-successor shortcut misplaces mass under slip; the exact pass does not
-    np.testing.assert_allclose(d.sum(axis=1), 1.0)
+    np.testing.assert_allclose(d.sum(axis=1), 1.0)  # no mass lost at walls or by slip
 
 
 def test_soft_value_gradient_is_the_visitation():
