@@ -305,7 +305,13 @@ def test_target_return_not_reached_within_budget():
 def test_noisy_training_runs_and_learns():
     result = reinforce(seed=1, max_env_steps=30_000, obs_noise_std=0.1, show_progress=False)
     noisy_eval = evaluate(result.policy, episodes=20, seed=3, obs_noise_std=0.1)
+    # 3x random is not enough here: the untrained seed-1 network, played greedily, already
+    # averages about 72 on these episodes (a fixed state feedback can balance for a while)
+    with torch.random.fork_rng(devices=[]):
+        torch.manual_seed(1)
+        untrained = evaluate(make_policy(), episodes=20, seed=3, obs_noise_std=0.1).mean()
     assert noisy_eval.mean() > 3 * RANDOM_RETURN
+    assert noisy_eval.mean() > 10 * RANDOM_RETURN and noisy_eval.mean() > 2 * untrained
 
 
 def test_repeatable_for_a_seed_and_different_across_seeds():
