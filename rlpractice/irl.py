@@ -43,6 +43,32 @@ def _stacked(P: np.ndarray) -> sp.csr_matrix:
     return sp.csr_matrix(P.reshape(n_actions * n_states, n_states))
 
 
+def _bellman_fixed_point(P, reward, gamma, backup, tol: float, max_iters: int):
+    """Iterate V <- backup(Q), Q = R + gamma P V, until the change is below `tol`; returns
+    V (n_states,) and the final Q (n_states, n_actions)."""
+    P = check_transitions(P)
+    n_actions, n_states, _ = P.shape
+    reward = _check_reward(reward, n_states)
+    gamma = _check_gamma(gamma)
+    if tol <= 0 or max_iters < 1:
+        raise ValueError(
+            f"tol must be > 0 and max_iters >= 1, got tol={tol}, max_iters={max_iters}"
+        )
+    Ps = _stacked(P)
+
+    def q_of(V: np.ndarray) -> np.ndarray:
+        return reward[:, None] + gamma * (Ps @ V).reshape(n_actions, n_states).T
+
+    V = np.zeros(n_states)
+    for _ in range(max_iters):
+        V_new = backup(q_of(V))
+        done = np.max(np.abs(V_new - V)) < tol
+        V = V_new
+        if done:
+            break
+    return V, q_of(V)
+
+
 def value_iteration(
     P: np.ndarray, reward: np.ndarray, gamma: float, *, tol: float = 1e-10, max_iters: int = 100_000
 ) -> tuple[np.ndarray, np.ndarray]:
@@ -50,20 +76,7 @@ def value_iteration(
 
     Returns V (n_states,) and the greedy policy (n_states,) of action indices (first maximiser).
     """
-    P = check_transitions(P)
-    n_actions, n_states, _ = P.shape
-    reward = _check_reward(reward, n_states)
-    gamma = _check_gamma(gamma)
-    Ps = _stacked(P)
-    V = np.zeros(n_states)
-    for _ in range(max_iters):
-        Q = reward[:, None] + gamma * (Ps @ V).reshape(n_actions, n_states).T
-        V_new = Q.max(axis=1)
-        done = np.max(np.abs(V_new - V)) < tol
-        V = V_new
-        if done:
-            break
-    Q = reward[:, None] + gamma * (Ps @ V).reshape(n_actions, n_states).T
+    V, Q = _bellman_fixed_point(P, reward, gamma, lambda Q: Q.max(axis=1), tol, max_iters)
     return V, Q.argmax(axis=1)
 
 
@@ -111,20 +124,7 @@ def soft_value_iteration(
 
     Returns V (n_states,) and the stochastic policy pi(a|s) = exp(Q - V), (n_states, n_actions).
     """
-    P = check_transitions(P)
-    n_actions, n_states, _ = P.shape
-    reward = _check_reward(reward, n_states)
-    gamma = _check_gamma(gamma)
-    Ps = _stacked(P)
-    V = np.zeros(n_states)
-    for _ in range(max_iters):
-        Q = reward[:, None] + gamma * (Ps @ V).reshape(n_actions, n_states).T
-        V_new = _logsumexp_rows(Q)
-        done = np.max(np.abs(V_new - V)) < tol
-        V = V_new
-        if done:
-            break
-    Q = reward[:, None] + gamma * (Ps @ V).reshape(n_actions, n_states).T
+    V, Q = _bellman_fixed_point(P, reward, gamma, _logsumexp_rows, tol, max_iters)
     return V, np.exp(Q - _logsumexp_rows(Q)[:, None])
 
 
@@ -607,7 +607,10 @@ def lp_irl(
     D = sp.vstack(diff_rows)
     T = sp.vstack(t_rows)
     eye = sp.identity(n, format="csr")
-    Z = lambda k: sp.csr_matrix((k, n))  # noqa: E731
+
+    def Z(k: int) -> sp.csr_matrix:  # an all-zero block of k rows
+        return sp.csr_matrix((k, n))
+
     m = D.shape[0]
     # variables x = [R, V, t, u]: t_s is the smallest margin at s, u_s bounds |R_s|. The bound
     # t_s >= 0 together with t_s <= every margin at s is the constraint "margins >= 0", so those

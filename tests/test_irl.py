@@ -285,6 +285,8 @@ def test_lp_irl_rejects_bad_input():
         irl.value_iteration(np.zeros((4, 9, 9)), np.zeros(9), 0.9)
     with pytest.raises(ValueError, match="reward"):
         irl.value_iteration(world.P, np.zeros(8), 0.9)
+    with pytest.raises(ValueError, match="max_iters"):
+        irl.soft_value_iteration(world.P, np.zeros(9), 0.9, max_iters=0)
 
 
 def test_sampled_lp_irl_finds_a_reward_whose_policy_matches_the_expert():
