@@ -565,7 +565,10 @@ def theorem3_margins(
 def certifies_optimal(
     P: np.ndarray, policy: np.ndarray, reward: np.ndarray, gamma: float, *, atol: float = 1e-8
 ) -> bool:
-    """True if `reward` makes `policy` optimal at its known states by Theorem 3."""
+    """True if `reward` makes `policy` optimal at its known states by Theorem 3.
+
+    The condition is non-strict, so a constant (e.g. zero) reward certifies every policy; that
+    the LP's reward is informative shows in its positive total margin, not in this check."""
     margins = theorem3_margins(P, policy, reward, gamma)
     return bool(np.nanmin(margins) >= -atol)
 
@@ -653,8 +656,9 @@ def discounted_feature_sums(paths: np.ndarray, features: np.ndarray, gamma: floa
 @dataclass
 class SampledLPResult:
     """What `lp_irl_sampled` found: reward (n_states,) = features @ alpha, the weights alpha
-    (k,), the candidate policies (n_rounds + 1, n_states), the Monte Carlo feature values of
-    each (rounds + 1, k) and the LP objective per round."""
+    (k,), the candidate policies (n_rounds + 1, n_states; the first, all -1, stands for the
+    uniform random policy the search starts from), the Monte Carlo feature values of each
+    (n_rounds + 1, k) and the LP objective per round."""
 
     reward: np.ndarray
     alpha: np.ndarray
