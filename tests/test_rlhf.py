@@ -442,6 +442,8 @@ def test_bad_inputs_raise_value_errors_naming_the_argument(profile):
         finetune(profile, steps=1, num_generations=1)
     with pytest.raises(ValueError, match="beta"):
         finetune(profile, steps=1, beta=-0.1)
+    with pytest.raises(ValueError, match="beta"):
+        finetune(profile, steps=1, beta="0.1")
     with pytest.raises(ValueError, match="learning_rate"):
         finetune(profile, steps=1, learning_rate=0.0)
     with pytest.raises(ValueError, match="resume_from_checkpoint"):

@@ -128,7 +128,7 @@ def finetune(
     the latest in `output_dir`) continues an interrupted run with the same arguments.
     `report_to="wandb"` turns on optional logging; off by default.
     """
-    from rlpractice.rlhf._checks import check_int, check_positive
+    from rlpractice.rlhf._checks import check_int, check_nonnegative, check_positive
     from rlpractice.rlhf.judge import check_prompts
     from rlpractice.rlhf.reward import ShortResponsePenalty
 
@@ -141,8 +141,7 @@ def finetune(
         raise ValueError(
             f"batch_size ({batch_size}) must be divisible by num_generations ({num_generations})"
         )
-    if not beta >= 0:
-        raise ValueError(f"beta must be >= 0, got {beta}")
+    check_nonnegative("beta", beta)
     check_int("seed", seed, minimum=0)
     if resume_from_checkpoint and output_dir is None:
         raise ValueError("resume_from_checkpoint needs the output_dir of the interrupted run")
