@@ -40,6 +40,10 @@ def _check_box(space: gym.Space) -> None:
         raise ValueError(f"NoisyObservation needs a Box observation space, got {space}")
 
 
+def _with_noise(obs: np.ndarray, std: float, rng: np.random.Generator) -> np.ndarray:
+    return (obs + rng.normal(0.0, std, size=obs.shape)).astype(obs.dtype)
+
+
 class NoisyObservation(gym.ObservationWrapper):
     """The agent sees `obs + N(0, std^2)` noise, drawn independently per coordinate and step.
 
@@ -60,8 +64,7 @@ class NoisyObservation(gym.ObservationWrapper):
         self.rng = make_rng(seed)
 
     def observation(self, observation: np.ndarray) -> np.ndarray:
-        noise = self.rng.normal(0.0, self.std, size=observation.shape)
-        return (observation + noise).astype(observation.dtype)
+        return _with_noise(observation, self.std, self.rng)
 
 
 class NoisyVectorObservation(VectorObservationWrapper):
@@ -74,8 +77,7 @@ class NoisyVectorObservation(VectorObservationWrapper):
         self.rng = make_rng(seed)
 
     def observations(self, observations: np.ndarray) -> np.ndarray:
-        noise = self.rng.normal(0.0, self.std, size=observations.shape)
-        return (observations + noise).astype(observations.dtype)
+        return _with_noise(observations, self.std, self.rng)
 
 
 def make_policy(hidden: int = 64) -> nn.Module:

@@ -161,7 +161,16 @@ class HandBuiltPlayer(Player):
 
 
 class _Learner(Player):
-    def __init__(self, *, gamma: float, alpha: float, decay: float, explore: float, n_opp: int):
+    n_opp: int  # opponent actions kept in Q: 5 for minimax-Q, 1 (ignored) for Q-learning
+
+    def __init__(
+        self,
+        *,
+        gamma: float = 0.9,
+        alpha: float = 1.0,
+        decay: float = LITTMAN_DECAY,
+        explore: float = 0.2,
+    ):
         for name, value in (
             ("gamma", gamma),
             ("alpha", alpha),
@@ -171,7 +180,7 @@ class _Learner(Player):
             if not 0.0 <= value <= 1.0:
                 raise ValueError(f"{name} must be in [0, 1], got {value}")
         self.gamma, self.alpha, self.decay, self.explore = gamma, alpha, decay, explore
-        self.Q = np.ones((N_STATES, N_ACTIONS, n_opp))
+        self.Q = np.ones((N_STATES, N_ACTIONS, self.n_opp))
         self.V = np.ones(N_STATES)
         self.pi = np.full((N_STATES, N_ACTIONS), 1.0 / N_ACTIONS)
         self.steps_trained = 0
@@ -186,16 +195,7 @@ class MinimaxQPlayer(_Learner):
     """
 
     kind = _MINIMAX_Q
-
-    def __init__(
-        self,
-        *,
-        gamma: float = 0.9,
-        alpha: float = 1.0,
-        decay: float = LITTMAN_DECAY,
-        explore: float = 0.2,
-    ):
-        super().__init__(gamma=gamma, alpha=alpha, decay=decay, explore=explore, n_opp=N_ACTIONS)
+    n_opp = N_ACTIONS
 
 
 class QLearningPlayer(_Learner):
@@ -203,16 +203,7 @@ class QLearningPlayer(_Learner):
     (uniform over tied maxima). Same defaults as `MinimaxQPlayer`."""
 
     kind = _Q_LEARNING
-
-    def __init__(
-        self,
-        *,
-        gamma: float = 0.9,
-        alpha: float = 1.0,
-        decay: float = LITTMAN_DECAY,
-        explore: float = 0.2,
-    ):
-        super().__init__(gamma=gamma, alpha=alpha, decay=decay, explore=explore, n_opp=1)
+    n_opp = 1
 
 
 @njit(cache=True)
