@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import os
 import random
 import sys
 
@@ -41,7 +40,6 @@ def seed_everything(seed: int, *, deterministic_torch: bool = False) -> None:
     seed = _check_seed(seed)
     random.seed(seed)
     np.random.seed(seed % 2**32)  # noqa: NPY002 (other libraries still draw from it)
-    os.environ["PYTHONHASHSEED"] = str(seed)
     torch = sys.modules.get("torch")
     if torch is None:
         try:

@@ -67,8 +67,9 @@ class Profile:
 
     `policy` and `reference` are two copies of the pretrained causal LM (the reference stays
     frozen); `prompts` / `test_prompts` are `datasets.Dataset`s with a text column `prompt`;
-    `reward` is a reward function `(prompts, completions, **kwargs) -> list[float]` (the
-    classifier's POSITIVE logit); `pairs(n, seed, split)` makes preference pairs for a reward model.
+    `reward` is a reward function `(prompts, completions, **kwargs) -> list[float]`; left out, it
+    is the classifier's POSITIVE logit, chosen by label name here for every profile (index 0 is
+    NEGATIVE for the book's classifier). `pairs(n, seed, split)` makes preference pairs.
     """
 
     name: str
@@ -77,14 +78,22 @@ class Profile:
     reference: Any
     prompts: Any
     test_prompts: Any
-    reward: Any
     classifier: Any
     classifier_tokenizer: Any
     path: str
     max_new_tokens: int
     learning_rate: float
     pairs: Any = field(repr=False)
+    reward: Any = None
     corpus: list | None = field(default=None, repr=False)
+
+    def __post_init__(self) -> None:
+        if self.reward is None:
+            from rlpractice.rlhf.reward import ClassifierReward
+
+            self.reward = ClassifierReward(
+                self.classifier, self.classifier_tokenizer, label="POSITIVE"
+            )
 
     @property
     def context_length(self) -> int:
@@ -380,8 +389,6 @@ def _load_tiny(path: Path, seed: int) -> Profile:
         AutoTokenizer,
     )
 
-    from rlpractice.rlhf.reward import ClassifierReward
-
     if not (path / "meta.json").exists():
         shutil.rmtree(path, ignore_errors=True)  # never trust a folder without its final marker
         print(f"rlpractice.rlhf: building the tiny profile in {path} (about a minute, once)")
@@ -406,7 +413,6 @@ def _load_tiny(path: Path, seed: int) -> Profile:
         reference=reference,
         prompts=train,
         test_prompts=test,
-        reward=ClassifierReward(classifier, clf_tokenizer, label="POSITIVE"),
         classifier=classifier,
         classifier_tokenizer=clf_tokenizer,
         path=str(path / "policy"),
@@ -429,8 +435,6 @@ def _load_full(seed: int) -> Profile:
         AutoModelForSequenceClassification,
         AutoTokenizer,
     )
-
-    from rlpractice.rlhf.reward import ClassifierReward
 
     # The book's models are meant for a GPU (Colab); TRL moves its own copies, these serve judging.
     device = "cuda" if torch.cuda.is_available() else "cpu"
@@ -465,7 +469,6 @@ def _load_full(seed: int) -> Profile:
         reference=reference,
         prompts=train,
         test_prompts=test,
-        reward=ClassifierReward(classifier, clf_tokenizer, label="POSITIVE"),
         classifier=classifier,
         classifier_tokenizer=clf_tokenizer,
         path=FULL["policy"],
